@@ -1,0 +1,446 @@
+"""RAM-Rmax: Rmax that shares experience across the states of one type (Algorithm 1).
+
+Leffler, Littman & Edmunds (AAAI 2007), section "Algorithm". The learner is given the type
+function kappa, the next-state function eta and the reward function r; it learns the
+relocatable action model t from outcome counts t_C(c, a, o). The listing, and where each
+line lives here::
+
+    1-2   t_C(c, a, o) <- 0                         RAMRmax.__init__ (counts_)
+    3-4   Q(s, a) <- r_max                          RAMRmax.__init__ (Q_)
+    7     s' <- TakeAction(argmax_a Q(s_cur, a))    RAMRmax.act (ties: the agent's own RNG)
+    8-10  t_C(kappa(s), a, o) += 1 for the o with   _count_outcome (ambiguity rules below)
+          eta(s_cur, o) = s'
+    11-17 repeat: Q(s, a) <- r_max if z < M, else   _replan -> ramrl.planning's compiled
+          r(s, a) + gamma sum_o t_C/z max Q(eta(s, o), .)   solver, warm-started
+          until Q stops changing
+
+Choices the listing leaves open (all documented parameters):
+
+* **Outcome source.** ``outcome_source="eta"`` (default) finds the outcome as in lines 8-10;
+  ``"info"`` counts ``info["outcome"]`` reported by the environment (the robot's motion
+  capture, the paper's footnote 2).
+* **Several matching outcomes** (eta(s, o1) = eta(s, o2) = s'): ``ambiguity="split"``
+  (default) adds 1/j to each of the j matches, so z stays the number of real samples;
+  ``"count-all"`` adds 1 to each (the listing's literal reading); ``"raise"`` raises.
+* **Counts after M.** By default counts keep growing and t is re-estimated from all of them
+  (line 10 has no condition; the robot section's "the model was fine tuned").
+  ``freeze_at_M=True`` stops counting a pair once it is known, as the PAC analysis assumes.
+* **"Until Q stops changing"** is solved exactly: policy iteration (a linear solve per
+  evaluation), warm-started from the previous policy, whenever the count change can affect
+  Q -- i.e. unless the pair was unknown and is still unknown (then Q is r_max either way).
+  At gamma = 1 with a non-negative reward (where policy iteration does not apply) value
+  iteration to ``tol`` is used instead (``planner="value-iteration"``).
+* **Rewards** are given (the paper) or, with ``learn_reward=True``, estimated: r(c, a) as the
+  mean reward of steps that did not enter a terminal state, and a terminal type's value as
+  the mean of (reward - r(c, a)) on the steps that entered it (r_max until seen).
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, ClassVar, Literal
+
+import numba
+import numpy as np
+
+from ramrl import _validate as v
+from ramrl.agents.base import AgentBase
+from ramrl.errors import StateError, ValidationError
+from ramrl.planning import (
+    DENSE_MAX,
+    TIE_TOL,
+    _ram_backup,
+    _ram_policy_iteration_dense,
+    _ram_value_iteration,
+    policy_iteration,
+)
+from ramrl.ram import RAM
+
+__all__ = ["RAMRmax"]
+
+_AMBIGUITY = {"split": 0, "count-all": 1, "raise": 2}
+_PLANNERS = ("policy-iteration", "value-iteration")
+
+
+# ---------------------------------------------------------------------------------------
+# Compiled per-step kernels (shared with Rmax and the compiled experiment loop).
+# ---------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def greedy_action(Q, s, rng, tie_tol):
+    """Line 7: argmax_a Q(s, a), ties (within tie_tol, relative) broken uniformly by ``rng``.
+
+    Draws one uniform number only when there is a tie, so a run without ties uses no
+    randomness here.
+    """
+    m = Q.shape[1]
+    best = Q[s, 0]
+    for a in range(1, m):
+        if Q[s, a] > best:
+            best = Q[s, a]
+    thresh = best - tie_tol * max(1.0, abs(best))
+    count = 0
+    for a in range(m):
+        if Q[s, a] >= thresh:
+            count += 1
+    if count == 1:
+        for a in range(m):
+            if Q[s, a] >= thresh:
+                return a
+    pick = int(rng.random() * count)
+    for a in range(m):
+        if Q[s, a] >= thresh:
+            if pick == 0:
+                return a
+            pick -= 1
+    return m - 1
+
+
+@numba.njit(cache=True)
+def _count_outcome(counts, z, c, a, s, s_next, eta, outcome, ambiguity, freeze, M):
+    """Lines 8-10. Returns the number of matching outcomes (0: s' impossible under eta;
+    -1: several matches with ambiguity "raise"; -2: the pair is frozen, nothing counted)."""
+    if freeze and z[c, a] >= M:
+        return -2
+    if outcome >= 0:
+        counts[c, a, outcome] += 1.0
+        z[c, a] += 1.0
+        return 1
+    l = eta.shape[1]
+    j = 0
+    for o in range(l):
+        if eta[s, o] == s_next:
+            j += 1
+    if j == 0:
+        return 0
+    if j > 1 and ambiguity == 2:
+        return -1
+    add = 1.0 / j if ambiguity == 0 else 1.0
+    for o in range(l):
+        if eta[s, o] == s_next:
+            counts[c, a, o] += add
+    z[c, a] += 1.0 if ambiguity == 0 else float(j)
+    return j
+
+
+@numba.njit(cache=True)
+def _refresh_pair(counts, z, t_hat, known, c, a, M):
+    """Re-estimate t_hat(c, a, .) = t_C / z and knownness z >= M (lines 13-14, 17)."""
+    zz = z[c, a]
+    known[c, a] = zz >= M
+    if zz > 0:
+        for o in range(counts.shape[2]):
+            t_hat[c, a, o] = counts[c, a, o] / zz
+
+
+@numba.njit(cache=True)
+def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat, known,
+                  reward, term, term_value, r_max, M, gamma, ambiguity, freeze, planner,
+                  tol, max_iter, tie_tol, Q, V, policy):
+    """One observe(): count the outcome, then replan if Q can have changed.
+
+    Returns (status, evaluations): status 1 replanned, 0 no replan needed, -1 s' is
+    impossible under eta, -3 several outcomes match and ambiguity is "raise", -4 the
+    planner did not converge.
+    """
+    c = kappa[s]
+    was_known = known[c, a]
+    j = _count_outcome(counts, z, c, a, s, s_next, eta, outcome, ambiguity, freeze, M)
+    if j == 0:
+        return -1, 0
+    if j == -1:
+        return -3, 0
+    if j == -2:
+        return 0, 0
+    _refresh_pair(counts, z, t_hat, known, c, a, M)
+    if not was_known and not known[c, a]:
+        return 0, 0            # still unknown: Q(., a) = r_max for every state of type c
+    return _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamma,
+                   planner, tol, max_iter, tie_tol, Q, V, policy)
+
+
+@numba.njit(cache=True)
+def _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamma,
+            planner, tol, max_iter, tie_tol, Q, V, policy):
+    """Lines 11-17, solved exactly (policy iteration) or to ``tol`` (value iteration)."""
+    if planner == 0:
+        iters, ok, _ = _ram_policy_iteration_dense(
+            policy, kappa, eta_safe, t_hat, reward, term, term_value, gamma, known, r_max,
+            tie_tol, max_iter, Q, V)
+    else:
+        iters, delta = _ram_value_iteration(V, kappa, eta_safe, t_hat, reward, term,
+                                            term_value, gamma, known, r_max, tol, max_iter,
+                                            True)
+        ok = delta <= tol
+        _ram_backup(V, kappa, eta_safe, t_hat, reward, term, term_value, gamma, known,
+                    r_max, Q)
+    return (1 if ok else -4), iters
+
+
+# ---------------------------------------------------------------------------------------
+# The agent
+# ---------------------------------------------------------------------------------------
+
+
+class RAMRmax(AgentBase):
+    """RAM-Rmax (Algorithm 1): Rmax over (type, action) pairs with known kappa and eta.
+
+    Args:
+        kappa: (n,) int, the type of each state.
+        eta: (n, l) int, the next state of each outcome, -1 where it cannot occur.
+        reward: (k, m) float, r(c, a); for terminal types, reward[c, 0] is the value of
+            entering (see :mod:`ramrl.ram`). Used unless ``learn_reward``.
+        terminal: (k,) bool, the terminal types.
+        r_max: the largest reward (the optimistic value of unknown pairs, line 4 and 14).
+        M: the experience threshold: a pair is known after M samples.
+        gamma: discount in [0, 1] (the paper: 1).
+        seed: seed or ``numpy.random.Generator`` for tie-breaking.
+        outcome_source: "eta" (lines 8-10) or "info" (count ``info["outcome"]``).
+        ambiguity: "split" (default), "count-all" or "raise"; see the module docstring.
+        freeze_at_M: stop counting a pair once it is known (the PAC analysis' variant).
+        learn_reward: estimate r per type instead of using ``reward`` (module docstring).
+        planner: "policy-iteration" (exact; default where it applies) or "value-iteration".
+        tol: value-iteration tolerance (only with that planner).
+        max_iter: planner iteration cap.
+
+    Attributes (learned state):
+        counts_: (k, m, l) outcome counts t_C(c, a, o).
+        z_: (k, m) samples per pair.
+        known_: (k, m) bool, z >= M.
+        Q_: (n, m) current action values; V_, policy_ the matching values and policy.
+
+    Raises:
+        ValidationError / ShapeError: bad arrays or parameters.
+    """
+
+    _param_names: ClassVar[tuple[str, ...]] = (
+        "kappa", "eta", "reward", "terminal", "r_max", "M", "gamma", "seed",
+        "outcome_source", "ambiguity", "freeze_at_M", "learn_reward", "planner", "tol",
+        "max_iter")
+
+    def __init__(self, kappa, eta, reward, terminal, *, r_max: float, M: int = 5,
+                 gamma: float = 1.0, seed: int | np.random.Generator | None = None,
+                 outcome_source: Literal["eta", "info"] = "eta",
+                 ambiguity: Literal["split", "count-all", "raise"] = "split",
+                 freeze_at_M: bool = False, learn_reward: bool = False,
+                 planner: Literal["policy-iteration", "value-iteration"] | None = None,
+                 tol: float = 1e-10, max_iter: int = 100_000) -> None:
+        self.kappa, self.eta, self.reward, self.terminal = kappa, eta, reward, terminal
+        self.r_max, self.M, self.gamma, self.seed = r_max, M, gamma, seed
+        self.outcome_source, self.ambiguity = outcome_source, ambiguity
+        self.freeze_at_M, self.learn_reward = freeze_at_M, learn_reward
+        self.planner, self.tol, self.max_iter = planner, tol, max_iter
+        # The structure is validated by RAM itself (t unknown).
+        self.structure_ = RAM(kappa, None, eta, reward, terminal)
+        self._setup()
+
+    @classmethod
+    def from_ram(cls, ram: RAM, **kwargs: Any) -> RAMRmax:
+        """Build from a RAM's kappa, eta, reward and terminal (its t is not given away)."""
+        return cls(ram.kappa, ram.eta, ram.reward, ram.terminal, **kwargs)
+
+    # -- setup -----------------------------------------------------------------------------
+    def _setup(self) -> None:
+        ram = self.structure_
+        self._r_max = v.real("r_max", self.r_max)
+        self._M = v.positive_int("M", self.M)
+        self._gamma = v.real("gamma", self.gamma, 0.0, 1.0)
+        v.real("tol", self.tol, 0.0, None, low_open=True)
+        v.positive_int("max_iter", self.max_iter)
+        if self.outcome_source not in ("eta", "info"):
+            raise ValidationError(f"outcome_source must be 'eta' or 'info', got "
+                                  f"{self.outcome_source!r}")
+        if self.ambiguity not in _AMBIGUITY:
+            raise ValidationError(f"ambiguity must be one of {sorted(_AMBIGUITY)}, got "
+                                  f"{self.ambiguity!r}")
+        if self.planner is not None and self.planner not in _PLANNERS:
+            raise ValidationError(f"planner must be one of {_PLANNERS}, got {self.planner!r}")
+        n, m, k, l = ram.n_states, ram.n_actions, ram.n_types, ram.n_outcomes
+        self.n_states, self.n_actions = n, m
+        self._kappa = np.array(ram.kappa)
+        self._eta = np.array(ram.eta)
+        self._eta_safe = np.where(ram.eta < 0, np.arange(n)[:, None], ram.eta)
+        self._term = np.array(ram.terminal_states)
+        live_types = np.unique(ram.kappa[~self._term])
+        self.pairs_ = int(live_types.size * m)
+        self._live_pairs = np.zeros((k, m), dtype=bool)
+        self._live_pairs[live_types] = True
+        if self.learn_reward:
+            top = float(np.max(ram.reward[~ram.terminal])) if (~ram.terminal).any() else 0.0
+            del top
+        live_rewards = ram.reward[self._live_pairs]
+        if self.planner is None:
+            ssp = self._gamma < 1.0 or (not self.learn_reward and bool((live_rewards < 0).all()))
+            self._planner_code = 0 if ssp else 1
+        else:
+            self._planner_code = _PLANNERS.index(self.planner)
+            if (self._planner_code == 0 and self._gamma == 1.0 and not self.learn_reward
+                    and not (live_rewards < 0).all()):
+                raise ValidationError("planner='policy-iteration' at gamma = 1 needs every "
+                                      "non-terminal reward to be negative; use "
+                                      "planner='value-iteration'")
+        if not self.learn_reward and (ram.reward[self._live_pairs] > self._r_max).any():
+            raise ValidationError(f"reward has entries above r_max = {self._r_max}")
+        self.rng_ = (self.seed if isinstance(self.seed, np.random.Generator)
+                     else np.random.default_rng(self.seed))
+        self.counts_ = np.zeros((k, m, l))
+        self.z_ = np.zeros((k, m))
+        self.t_hat_ = np.zeros((k, m, l))
+        self.known_ = np.zeros((k, m), dtype=bool)
+        self.reward_ = np.array(ram.reward, dtype=np.float64)
+        self.term_value_ = np.array(ram.terminal_value, dtype=np.float64)
+        if self.learn_reward:
+            self.reward_sum_ = np.zeros((k, m))
+            self.reward_n_ = np.zeros((k, m))
+            self.term_sum_ = np.zeros(k)
+            self.term_n_ = np.zeros(k)
+            self.term_value_[self._term] = self._r_max
+            self.reward_[~ram.terminal] = self._r_max
+        self.Q_ = np.full((n, m), self._r_max)                          # line 4
+        self.Q_[self._term] = self.term_value_[self._term, None]
+        self.V_ = self.Q_.max(axis=1)
+        self.policy_ = np.zeros(n, dtype=np.int64)
+        self.steps_ = 0
+        self.all_known_step_ = -1
+        self.plan_calls_ = 0
+        self.plan_iterations_ = 0
+        self.plan_seconds_ = 0.0
+        self.last_plan_iterations_ = 0
+        self._episode_open = False
+
+    # -- diagnostics -----------------------------------------------------------------------
+    @property
+    def known_pairs_(self) -> int:
+        """Known (type, action) pairs among those that can be known (live types x actions)."""
+        return int((self.known_ & self._live_pairs).sum())
+
+    # -- protocol --------------------------------------------------------------------------
+    def begin_episode(self, obs: int) -> None:
+        """Start an episode (nothing to reset: Algorithm 1 carries t_C and Q across runs)."""
+        v.index("obs", obs, self.n_states, error=ValidationError)
+        self._episode_open = True
+
+    def act(self, obs: int) -> int:
+        """Line 7: the greedy action, ties broken by the agent's generator."""
+        s = v.index("obs", obs, self.n_states, error=ValidationError)
+        return int(greedy_action(self.Q_, s, self.rng_, TIE_TOL))
+
+    def observe(self, obs: int, action: int, reward: float, next_obs: int,
+                terminated: bool, truncated: bool, info: dict | None = None) -> None:
+        """Lines 8-17: count the outcome of (obs, action) -> next_obs and replan."""
+        s = v.index("obs", obs, self.n_states, error=ValidationError)
+        a = v.index("action", action, self.n_actions)
+        s2 = v.index("next_obs", next_obs, self.n_states, error=ValidationError)
+        r = self._check_reward(reward)
+        if self._term[s]:
+            raise StateError(f"observe() from terminal state {s}: the episode had ended")
+        outcome = -1
+        if self.outcome_source == "info":
+            if info is None or "outcome" not in info:
+                raise ValidationError("outcome_source='info' needs info['outcome'] from the "
+                                      "environment")
+            outcome = v.index("info['outcome']", info["outcome"], self._eta.shape[1],
+                              error=ValidationError)
+        if self.learn_reward:
+            self._learn_reward(s, a, s2, r)
+        self.steps_ += 1
+        start = time.perf_counter()
+        status, iters = ram_rmax_step(
+            s, a, s2, outcome, self._kappa, self._eta, self._eta_safe, self.counts_, self.z_,
+            self.t_hat_, self.known_, self.reward_, self._term, self.term_value_, self._r_max,
+            float(self._M), self._gamma, _AMBIGUITY[self.ambiguity], self.freeze_at_M,
+            self._planner_code, self.tol, int(self.max_iter), TIE_TOL, self.Q_, self.V_,
+            self.policy_) if self.n_states <= DENSE_MAX else self._step_sparse(s, a, s2,
+                                                                                 outcome)
+        self._after_step(status, iters, time.perf_counter() - start, s, a, s2)
+        if terminated or truncated:
+            self._episode_open = False
+
+    def _after_step(self, status: int, iters: int, seconds: float, s: int, a: int,
+                    s2: int) -> None:
+        if status == -1:
+            raise ValidationError(f"transition {s} -> {s2} under action {a} matches no outcome "
+                                  f"of eta[{s}] = {self._eta[s].tolist()}: the given eta is "
+                                  f"wrong for this environment")
+        if status == -3:
+            raise ValidationError(f"transition {s} -> {s2} matches several outcomes of eta[{s}]"
+                                  f" and ambiguity='raise'")
+        if status == -4:
+            raise ValidationError("the planner did not converge; raise max_iter or tol")
+        if status == 1:
+            self.plan_calls_ += 1
+            self.plan_iterations_ += int(iters)
+            self.plan_seconds_ += seconds
+            self.last_plan_iterations_ = int(iters)
+        if self.all_known_step_ < 0 and self.known_pairs_ == self.pairs_:
+            self.all_known_step_ = self.steps_
+
+    def _step_sparse(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
+        """The same step for large n: counting compiled, planning by sparse LU."""
+        c = int(self._kappa[s])
+        was_known = bool(self.known_[c, a])
+        j = _count_outcome(self.counts_, self.z_, c, a, s, s2, self._eta, outcome,
+                           _AMBIGUITY[self.ambiguity], self.freeze_at_M, float(self._M))
+        if j in (0, -1):
+            return (-1 if j == 0 else -3), 0
+        if j == -2:
+            return 0, 0
+        _refresh_pair(self.counts_, self.z_, self.t_hat_, self.known_, c, a, float(self._M))
+        if not was_known and not self.known_[c, a]:
+            return 0, 0
+        plan = policy_iteration(self.structure_, gamma=self._gamma, policy0=self.policy_,
+                                t=self.t_hat_, known=self.known_, r_max=self._r_max,
+                                max_iter=self.max_iter)
+        self.Q_[:], self.V_[:], self.policy_[:] = plan.Q, plan.V, plan.policy
+        return (1 if plan.converged else -4), plan.iterations
+
+    def _check_reward(self, reward: float) -> float:
+        r = v.real("reward", reward)
+        if r > self._r_max + 1e-12 * max(1.0, abs(self._r_max)):
+            raise ValidationError(f"reward {r} is above r_max = {self._r_max}: Rmax's "
+                                  f"optimism needs r_max to bound every reward")
+        return r
+
+    def _learn_reward(self, s: int, a: int, s2: int, r: float) -> None:
+        c, c2 = int(self._kappa[s]), int(self._kappa[s2])
+        if self._term[s2]:
+            step = self.reward_[c, a] if self.reward_n_[c, a] else 0.0
+            self.term_sum_[c2] += r - step
+            self.term_n_[c2] += 1
+            self.term_value_[self._kappa == c2] = self.term_sum_[c2] / self.term_n_[c2]
+            self.Q_[self._kappa == c2] = self.term_sum_[c2] / self.term_n_[c2]
+        else:
+            self.reward_sum_[c, a] += r
+            self.reward_n_[c, a] += 1
+            self.reward_[c, a] = self.reward_sum_[c, a] / self.reward_n_[c, a]
+
+    # -- state -----------------------------------------------------------------------------
+    def _array_state(self) -> dict[str, np.ndarray]:
+        out = {"counts": self.counts_, "z": self.z_, "t_hat": self.t_hat_,
+               "known": self.known_, "Q": self.Q_, "V": self.V_, "policy": self.policy_,
+               "reward": self.reward_, "term_value": self.term_value_}
+        if self.learn_reward:
+            out.update(reward_sum=self.reward_sum_, reward_n=self.reward_n_,
+                       term_sum=self.term_sum_, term_n=self.term_n_)
+        return out
+
+    def _scalar_state(self) -> dict[str, Any]:
+        return {"steps": self.steps_, "all_known_step": self.all_known_step_,
+                "plan_calls": self.plan_calls_, "plan_iterations": self.plan_iterations_,
+                "plan_seconds": self.plan_seconds_}
+
+    def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
+        for key, arr in arrays.items():
+            getattr(self, f"{key}_")[...] = arr
+        self.steps_ = int(scalars["steps"])
+        self.all_known_step_ = int(scalars["all_known_step"])
+        self.plan_calls_ = int(scalars["plan_calls"])
+        self.plan_iterations_ = int(scalars["plan_iterations"])
+        self.plan_seconds_ = float(scalars["plan_seconds"])
+
+    def get_params(self) -> dict[str, Any]:
+        params = super().get_params()
+        if isinstance(params["seed"], np.random.Generator):
+            params["seed"] = None
+        return params

@@ -1,0 +1,157 @@
+"""Rmax (Brafman & Tennenholtz 2002) on the flat state space.
+
+The paper's baseline: the same knownness threshold M, but counts per (state, action) pair,
+so nothing learned in one state helps another. Rmax *is* RAM-Rmax on the trivial RAM of the
+MDP (section "Algorithm": "RAM-Rmax, when applied to a general MDP written in the RAM
+representation via the transformation described earlier is precisely the Rmax algorithm"),
+and this module implements it exactly so: one type per state (kappa(s) = s), and outcomes
+that name next states. Since Rmax does not know the successors in advance, outcome slot j of
+state s is the j-th distinct successor observed from s (the compact form of
+:func:`ramrl.from_mdp`, learned as it is seen). Counting, knownness, planning and tie
+breaking are RAM-Rmax's compiled kernels, so ``Rmax`` on ``mdp`` and ``RAMRmax`` on
+``from_mdp(mdp)`` choose the same actions for the same seed.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from ramrl import _validate as v
+from ramrl.agents.ram_rmax import RAMRmax
+from ramrl.errors import ValidationError
+from ramrl.ram import RAM
+
+__all__ = ["Rmax"]
+
+
+class Rmax(RAMRmax):
+    """Rmax: RAM-Rmax with one type per state and learned next-state slots.
+
+    Args:
+        n_states: n; observations are state indices in [0, n).
+        n_actions: m.
+        reward: (n, m) float, R(s, a); for terminal s, R[s, 0] is its value (the RAM
+            convention; see :mod:`ramrl.ram`).
+        terminal: (n,) bool, the terminal states.
+        r_max, M, gamma, seed, ambiguity, freeze_at_M, learn_reward, planner, tol,
+            max_iter: as for :class:`ramrl.agents.RAMRmax`.
+        slots: initial number of successor slots per state (grows as needed).
+
+    Attributes (learned state, besides RAM-Rmax's):
+        eta_: (n, L) int, the successors observed from each state, -1 in unused slots.
+    """
+
+    _param_names: ClassVar[tuple[str, ...]] = (
+        "n_states", "n_actions", "reward", "terminal", "r_max", "M", "gamma", "seed",
+        "freeze_at_M", "learn_reward", "planner", "tol", "max_iter", "slots")
+
+    def __init__(self, n_states: int, n_actions: int, reward, terminal, *, r_max: float,
+                 M: int = 5, gamma: float = 1.0,
+                 seed: int | np.random.Generator | None = None, freeze_at_M: bool = False,
+                 learn_reward: bool = False,
+                 planner: Literal["policy-iteration", "value-iteration"] | None = None,
+                 tol: float = 1e-10, max_iter: int = 100_000, slots: int = 4) -> None:
+        n = v.positive_int("n_states", n_states)
+        m = v.positive_int("n_actions", n_actions)
+        self.slots = slots
+        L = min(v.positive_int("slots", slots), n)
+        reward_arr = v.float_array("reward", reward, (n, m))
+        terminal_arr = v.bool_array("terminal", terminal, (n,))
+        eta = np.full((n, L), -1, dtype=np.int64)
+        super().__init__(np.arange(n), eta, reward_arr, terminal_arr, r_max=r_max, M=M,
+                         gamma=gamma, seed=seed, outcome_source="info", ambiguity="split",
+                         freeze_at_M=freeze_at_M, learn_reward=learn_reward, planner=planner,
+                         tol=tol, max_iter=max_iter)
+        # Store the parameters as given (RAMRmax.__init__ stored its own view of them).
+        self.n_states, self.n_actions = n_states, n_actions
+        self.reward, self.terminal = reward, terminal
+        self.n_states_, self.n_actions_ = n, m
+        self.eta_ = self._eta
+
+    @classmethod
+    def from_mdp(cls, mdp, **kwargs: Any) -> Rmax:
+        """Build from a flat MDP's sizes, R and terminal states (P is not given away)."""
+        return cls(mdp.n_states, mdp.n_actions, mdp.R, mdp.terminal, **kwargs)
+
+    @classmethod
+    def from_ram(cls, ram: RAM, **kwargs: Any) -> Rmax:
+        """Build from a RAM's flat reward (r(kappa(s), a)) and terminal states."""
+        return cls(ram.n_states, ram.n_actions, ram.reward[ram.kappa], ram.terminal_states,
+                   **kwargs)
+
+    def _setup(self) -> None:
+        super()._setup()
+        self.n_states, self.n_actions = self.structure_.n_states, self.structure_.n_actions
+
+    def act(self, obs: int) -> int:
+        """Rmax's greedy action (RAM-Rmax's line 7)."""
+        return super().act(obs)
+
+    def observe(self, obs: int, action: int, reward: float, next_obs: int,
+                terminated: bool, truncated: bool, info: dict | None = None) -> None:
+        """Record s' in the slots of s (learning eta), then RAM-Rmax's count and replan."""
+        s = v.index("obs", obs, self.n_states_, error=ValidationError)
+        s2 = v.index("next_obs", next_obs, self.n_states_, error=ValidationError)
+        super().observe(obs, action, reward, next_obs, terminated, truncated,
+                        {"outcome": self._slot(s, s2)})
+
+    def _slot(self, s: int, s2: int) -> int:
+        row = self._eta[s]
+        hit = np.flatnonzero(row == s2)
+        if hit.size:
+            return int(hit[0])
+        free = np.flatnonzero(row < 0)
+        if not free.size:
+            self._grow()
+            free = np.flatnonzero(self._eta[s] < 0)
+        o = int(free[0])
+        self._eta[s, o] = s2
+        self._eta_safe[s, o] = s2
+        self._structure_dirty = True
+        return o
+
+    def _grow(self) -> None:
+        n, L = self._eta.shape
+        extra = min(L, n - L) or 1
+        pad = lambda a, fill: np.concatenate(  # noqa: E731
+            [a, np.full(a.shape[:-1] + (extra,), fill, dtype=a.dtype)], axis=-1)
+        self._eta = pad(self._eta, -1)
+        self.eta_ = self._eta
+        self._eta_safe = np.where(self._eta < 0, np.arange(n)[:, None], self._eta)
+        self.counts_ = pad(self.counts_, 0.0)
+        self.t_hat_ = pad(self.t_hat_, 0.0)
+
+    def _step_sparse(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
+        if getattr(self, "_structure_dirty", False):
+            self.structure_ = RAM(self._kappa, None, self._eta, self.structure_.reward,
+                                  self.structure_.terminal)
+            self._structure_dirty = False
+        return super()._step_sparse(s, a, s2, outcome)
+
+    def _array_state(self) -> dict[str, np.ndarray]:
+        return {**super()._array_state(), "eta": self._eta}
+
+    def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
+        L = arrays["eta"].shape[1]
+        while self._eta.shape[1] < L:
+            self._grow()
+        self._eta = np.array(arrays.pop("eta"))
+        self.eta_ = self._eta
+        self._eta_safe = np.where(self._eta < 0, np.arange(self._eta.shape[0])[:, None],
+                                  self._eta)
+        self._structure_dirty = True
+        super()._set_state(arrays, scalars)
+
+    def load_state_dict(self, state: dict[str, Any]) -> None:
+        """Restore a :meth:`state_dict` (the slot table may have grown since construction)."""
+        if "eta" in state:
+            L = np.asarray(state["eta"]).shape[-1]
+            while self._eta.shape[1] < L:
+                self._grow()
+        super().load_state_dict(state)
+
+    def get_params(self) -> dict[str, Any]:
+        return {name: getattr(self, name) for name in self._param_names} | (
+            {"seed": None} if isinstance(self.seed, np.random.Generator) else {})

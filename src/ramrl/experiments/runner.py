@@ -1,0 +1,385 @@
+"""Run one learner on one environment for a number of episodes (no I/O).
+
+This is the inner loop of every experiment: one *unit* = one (agent, experiment) pair.
+:func:`run_episodes` drives any agent of :mod:`ramrl.agents` on any Gymnasium environment
+with the loop of :mod:`ramrl.agents.base` and returns one row per episode.
+
+For ramrl's own RAM environments (those with a ``compiled_model()``, e.g. the grid worlds)
+and ramrl's own learners, the same loop also exists compiled (numba): it draws the
+environment's outcomes from the environment's own ``np_random`` exactly as ``env.step``
+does (one uniform number, inverse CDF of t(kappa(s), a, .)) and updates the agent's own
+arrays with the agent's own kernels, so it produces *exactly* the trajectories of the
+Gymnasium path for the same seeds (a test checks this), only about a hundred times faster.
+
+Columns of the returned rows (the schema of ``episodes.parquet``): ``episode`` (0-based),
+``return``, ``steps``, ``outcome`` (``goal`` / ``pit`` / ``terminal`` / ``truncated``),
+``known_pairs`` and ``pairs`` (Rmax learners; None otherwise), ``policy_value`` (the exact
+value from the start state of the agent's greedy policy after the episode, on the true
+model; NaN when that policy may never terminate from the start), ``wall_time`` (seconds).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numba
+import numpy as np
+
+from ramrl.agents import QLearning, RAMRmax, Rmax
+from ramrl.agents.q_learning import q_act, q_update
+from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step
+from ramrl.errors import ConfigError, ValidationError
+from ramrl.planning import DENSE_MAX, TIE_TOL
+from ramrl.ram import RAM
+
+__all__ = ["AGENT_KINDS", "make_agent", "policy_value", "run_episodes"]
+
+#: Agent kinds an experiment config can name, and the classes they build.
+AGENT_KINDS = {"ram-rmax": RAMRmax, "rmax": Rmax, "q-learning": QLearning}
+
+
+def make_agent(kind: str, ram: RAM, params: dict[str, Any], seed: Any):
+    """Build a learner of ``kind`` for an environment with model ``ram``.
+
+    RAM-Rmax gets the environment's kappa, eta, reward and terminal types (what the paper's
+    learner is told); Rmax gets the flat reward and terminal states; Q-learning only sizes.
+    """
+    try:
+        cls = AGENT_KINDS[kind]
+    except KeyError:
+        raise ConfigError(f"unknown agent kind {kind!r}; expected one of "
+                          f"{sorted(AGENT_KINDS)}") from None
+    try:
+        return cls.from_ram(ram, seed=seed, **params)
+    except TypeError as exc:
+        raise ConfigError(f"bad parameters for agent kind {kind!r}: {exc}") from None
+
+
+# ---------------------------------------------------------------------------------------
+# Exact value of a greedy policy from the start state
+# ---------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _policy_value_dense(W, start, kappa, eta_safe, t, reward, term, term_value, gamma):
+    """Exact value at ``start`` of the stochastic policy W (n, m); NaN if improper (gamma 1)."""
+    n, l = eta_safe.shape
+    m = W.shape[1]
+    # P_pi and r_pi of the policy.
+    P = np.zeros((n, n))
+    b = np.zeros(n)
+    for s in range(n):
+        if term[s]:
+            b[s] = term_value[s]
+            continue
+        c = kappa[s]
+        for a in range(m):
+            w = W[s, a]
+            if w == 0.0:
+                continue
+            b[s] += w * reward[c, a]
+            for o in range(l):
+                p = t[c, a, o]
+                if p > 0.0:
+                    P[s, eta_safe[s, o]] += w * p
+    if gamma == 1.0:
+        # good: can reach a terminal state; improper: can reach a state that is not good.
+        good = term.copy()
+        changed = True
+        while changed:
+            changed = False
+            for s in range(n):
+                if not good[s]:
+                    for s2 in range(n):
+                        if P[s, s2] > 0.0 and good[s2]:
+                            good[s] = True
+                            changed = True
+                            break
+        bad = ~good
+        changed = True
+        while changed:
+            changed = False
+            for s in range(n):
+                if not bad[s] and not term[s]:
+                    for s2 in range(n):
+                        if P[s, s2] > 0.0 and bad[s2]:
+                            bad[s] = True
+                            changed = True
+                            break
+        if bad[start]:
+            return np.nan
+        for s in range(n):
+            if bad[s]:          # unreachable from the start's proper region
+                P[s, :] = 0.0
+                b[s] = 0.0
+    A = -gamma * P
+    for s in range(n):
+        if term[s]:
+            A[s, :] = 0.0
+        A[s, s] += 1.0
+    V = np.linalg.solve(A, b)
+    return V[start]
+
+
+def policy_value(ram: RAM, Q: np.ndarray, start: int, gamma: float = 1.0) -> float:
+    """The exact value from ``start`` of the agent's greedy policy on the true model.
+
+    The policy is what a ramrl agent executes with epsilon = 0: argmax of ``Q`` with ties
+    (:func:`ramrl.ties`) broken uniformly at random, i.e. the stochastic policy that spreads
+    each state's probability evenly over its tied actions. Returns NaN when, at gamma = 1,
+    that policy may never terminate from ``start``.
+    """
+    from ramrl.planning import _ram_arrays, ties
+
+    tied = ties(Q)
+    W = tied / tied.sum(axis=1, keepdims=True)
+    arr = _ram_arrays(ram, None, None, None)
+    if ram.n_states > DENSE_MAX:
+        raise ValidationError(f"policy_value is dense; n = {ram.n_states} > {DENSE_MAX}")
+    return float(_policy_value_dense(W, int(start), arr.kappa, arr.eta, arr.t, arr.reward,
+                                     arr.term, arr.term_value, float(gamma)))
+
+
+# ---------------------------------------------------------------------------------------
+# The compiled loops
+# ---------------------------------------------------------------------------------------
+
+
+@numba.njit(cache=True)
+def _env_step(s, a, env_rng, kappa, eta, cum_t, step_reward, entry_value):
+    """Exactly GridWorldEnv.step's draw: u ~ U[0, 1), o = first index with cum_t > u."""
+    c = kappa[s]
+    u = env_rng.random()
+    o = np.searchsorted(cum_t[c, a], u, side="right")
+    s2 = eta[s, o]
+    return s2, o, step_reward[s, a] + entry_value[s2]
+
+
+@numba.njit(cache=True)
+def _rmax_slot(eta_l, eta_safe, s, s2):
+    """Rmax's learned eta: the slot of successor s2 of s, claiming a free one if new."""
+    L = eta_l.shape[1]
+    for o in range(L):
+        if eta_l[s, o] == s2:
+            return o
+    for o in range(L):
+        if eta_l[s, o] < 0:
+            eta_l[s, o] = s2
+            eta_safe[s, o] = s2
+            return o
+    return -1
+
+
+@numba.njit(cache=True)
+def _episode_rmax(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
+                  e_entry_value, e_term, outcome_mode, agent_rng, kappa, eta, eta_safe,
+                  counts, z, t_hat, known, reward, term, term_value, r_max, M, gamma,
+                  ambiguity, freeze, planner, tol, max_iter, tie_tol, Q, V, policy, live,
+                  stats):
+    """One episode of RAM-Rmax / Rmax. outcome_mode: 0 eta, 1 env outcome, 2 learned slots.
+
+    stats (float array): [plan_calls, plan_iterations, known live pairs, step within the
+    episode at which the last live pair became known (-1: not in this episode), pairs].
+    Returns (return, steps, last state, status) with status 0 ok, or the negative code of
+    ram_rmax_step / -5 no free slot.
+    """
+    ret = 0.0
+    steps = 0
+    while steps < max_steps:
+        a = greedy_action(Q, s, agent_rng, tie_tol)
+        was_known = known[kappa[s], a]
+        s2, o, r = _env_step(s, a, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
+                             e_entry_value)
+        if outcome_mode == 0:
+            outcome = -1
+        elif outcome_mode == 1:
+            outcome = o
+        else:
+            outcome = _rmax_slot(eta, eta_safe, s, s2)
+            if outcome < 0:
+                return ret, steps, s, -5
+        status, iters = ram_rmax_step(s, a, s2, outcome, kappa, eta, eta_safe, counts, z,
+                                      t_hat, known, reward, term, term_value, r_max, M,
+                                      gamma, ambiguity, freeze, planner, tol, max_iter,
+                                      tie_tol, Q, V, policy)
+        ret += r
+        steps += 1
+        if status < 0:
+            return ret, steps, s2, status
+        if not was_known and known[kappa[s], a] and live[kappa[s], a]:
+            stats[2] += 1.0
+            if stats[2] == stats[4]:
+                stats[3] = steps
+        if status == 1:
+            stats[0] += 1.0
+            stats[1] += iters
+        s = s2
+        if e_term[s2]:
+            break
+    return ret, steps, s, 0
+
+
+@numba.njit(cache=True)
+def _episode_q(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
+               e_entry_value, e_term, agent_rng, Q, epsilon, alpha, gamma, tie_tol):
+    ret = 0.0
+    steps = 0
+    while steps < max_steps:
+        a = q_act(Q, s, agent_rng, epsilon, tie_tol)
+        s2, o, r = _env_step(s, a, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
+                             e_entry_value)
+        q_update(Q, s, a, r, s2, e_term[s2], alpha, gamma)
+        ret += r
+        steps += 1
+        s = s2
+        if e_term[s2]:
+            break
+    return ret, steps, s
+
+
+def compiled_model(base: Any) -> tuple[np.ndarray, ...] | None:
+    """The arrays the compiled loop simulates a ramrl grid world with, or None.
+
+    (kappa, eta, cum_t, step_reward, entry_value, terminal_states), exactly those that
+    :meth:`ramrl.envs.GridWorldEnv.step` draws from.
+    """
+    from ramrl.envs.gridworld import GridWorldEnv
+
+    if not isinstance(base, GridWorldEnv):
+        return None
+    ram = base.ram
+    return (np.asarray(ram.kappa), np.asarray(ram.eta), base._cum_t, base._step_reward,
+            base._entry_value, np.asarray(base._terminal_states))
+
+
+def _can_compile(env: gym.Env, agent: Any) -> bool:
+    base = env.unwrapped
+    if compiled_model(base) is None or not isinstance(agent, RAMRmax | QLearning):
+        return False
+    if isinstance(agent, RAMRmax) and (agent.n_states > DENSE_MAX or agent.learn_reward):
+        return False
+    return True
+
+
+def _outcome_name(base: Any, s: int, terminated: bool, truncated: bool) -> str:
+    if truncated and not terminated:
+        return "truncated"
+    ram = getattr(base, "ram", None)
+    if ram is not None and ram.type_names is not None:
+        return str(ram.type_names[int(ram.kappa[s])]).lower()
+    return "terminal"
+
+
+# ---------------------------------------------------------------------------------------
+# The loop
+# ---------------------------------------------------------------------------------------
+
+
+def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | None,
+                 max_episode_steps: int | None = None, compiled: bool | None = None,
+                 value_gamma: float | None = None,
+                 on_episode: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+    """Run ``episodes`` episodes and return one row (a dict) per episode.
+
+    Args:
+        env: a Gymnasium environment with Discrete spaces. Its unwrapped env's ``ram`` (if
+            any) is the true model used for ``policy_value``.
+        agent: a ramrl learner (or anything with the protocol of :mod:`ramrl.agents.base`).
+        episodes: number of episodes (runs).
+        env_seed: passed to the first ``env.reset(seed=...)``; later resets continue the
+            environment's stream (Gymnasium's convention).
+        max_episode_steps: a cap per episode (reported as ``truncated``), or None for none
+            (the paper's runs end only at a pit or the goal).
+        compiled: use the compiled loop (default: whenever it applies, see module doc).
+        value_gamma: discount for ``policy_value`` (default: the agent's gamma, or 1).
+        on_episode: called with the episode index after each episode (progress bars).
+
+    Returns:
+        A list of dicts with the columns in the module docstring.
+    """
+    base = env.unwrapped
+    ram = getattr(base, "ram", None)
+    if compiled is None:
+        compiled = _can_compile(env, agent) and max_episode_steps is None
+    elif compiled and not _can_compile(env, agent):
+        raise ValidationError("the compiled loop needs a ramrl RAM environment and a ramrl "
+                              "learner with a dense planner")
+    cap = np.iinfo(np.int64).max if max_episode_steps is None else int(max_episode_steps)
+    gamma = value_gamma if value_gamma is not None else float(getattr(agent, "gamma", 1.0))
+    is_rmax = isinstance(agent, RAMRmax)
+    rows: list[dict[str, Any]] = []
+    for episode in range(episodes):
+        t0 = time.perf_counter()
+        obs, _ = env.reset(seed=env_seed if episode == 0 else None)
+        agent.begin_episode(obs)
+        if compiled:
+            ret, steps, last = _compiled_episode(base, agent, int(obs), cap)
+            terminated = bool(base.ram.terminal_states[last])
+            base.state = int(last)
+            truncated = not terminated
+        else:
+            ret, steps, terminated, truncated, last = 0.0, 0, False, False, obs
+            while not (terminated or truncated):
+                action = agent.act(obs)
+                next_obs, reward, terminated, truncated, info = env.step(action)
+                agent.observe(obs, action, reward, next_obs, terminated, truncated, info)
+                ret += reward
+                steps += 1
+                obs = last = next_obs
+                if steps >= cap and not terminated:
+                    truncated = True
+        row: dict[str, Any] = {
+            "episode": episode, "return": float(ret), "steps": int(steps),
+            "outcome": _outcome_name(base, int(last), terminated, truncated),
+            "known_pairs": agent.known_pairs_ if is_rmax else None,
+            "pairs": agent.pairs_ if is_rmax else None,
+            "policy_value": (policy_value(ram, agent.Q_, int(base.start_state), gamma)
+                             if ram is not None and hasattr(base, "start_state")
+                             and ram.n_states <= DENSE_MAX else float("nan")),
+        }
+        row["wall_time"] = time.perf_counter() - t0
+        rows.append(row)
+        if on_episode is not None:
+            on_episode(episode)
+    return rows
+
+
+def _compiled_episode(base: Any, agent: Any, s: int, cap: int) -> tuple[float, int, int]:
+    kappa, eta, cum_t, step_reward, entry_value, term = compiled_model(base)
+    rng = base.np_random
+    if isinstance(agent, QLearning):
+        ret, steps, last = _episode_q(s, cap, rng, kappa, eta, cum_t, step_reward,
+                                      entry_value, term, agent.rng_, agent.Q_,
+                                      agent._epsilon, agent._alpha, agent._gamma, TIE_TOL)
+        agent.steps_ += int(steps)
+        return ret, int(steps), int(last)
+    if isinstance(agent, Rmax):
+        while agent._eta.shape[1] < eta.shape[1]:   # room for every successor
+            agent._grow()
+        mode = 2
+    else:
+        mode = 1 if agent.outcome_source == "info" else 0
+    stats = np.array([0.0, 0.0, agent.known_pairs_, -1.0, agent.pairs_])
+    t0 = time.perf_counter()
+    ret, steps, last, status = _episode_rmax(
+        s, cap, rng, kappa, eta, cum_t, step_reward, entry_value, term, mode, agent.rng_,
+        agent._kappa, agent._eta, agent._eta_safe, agent.counts_, agent.z_, agent.t_hat_,
+        agent.known_, agent.reward_, agent._term, agent.term_value_, agent._r_max,
+        float(agent._M), agent._gamma, {"split": 0, "count-all": 1, "raise": 2}[
+            getattr(agent, "ambiguity", "split")], agent.freeze_at_M, agent._planner_code,
+        agent.tol, int(agent.max_iter), TIE_TOL, agent.Q_, agent.V_, agent.policy_,
+        agent._live_pairs, stats)
+    if isinstance(agent, Rmax):
+        agent._structure_dirty = True
+    agent.steps_ += int(steps)
+    agent.plan_calls_ += int(stats[0])
+    agent.plan_iterations_ += int(stats[1])
+    agent.plan_seconds_ += time.perf_counter() - t0
+    if agent.all_known_step_ < 0 and stats[3] >= 0:
+        agent.all_known_step_ = agent.steps_ - int(steps) + int(stats[3])
+    if status < 0:
+        agent._after_step(status if status != -5 else -1, 0, 0.0, s, 0, int(last))
+    return ret, int(steps), int(last)
