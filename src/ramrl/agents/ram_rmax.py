@@ -32,7 +32,9 @@ Choices the listing leaves open (all documented parameters):
   iteration to ``tol`` is used instead (``planner="value-iteration"``).
 * **Rewards** are given (the paper) or, with ``learn_reward=True``, estimated: r(c, a) as the
   mean reward of steps that did not enter a terminal state, and a terminal type's value as
-  the mean of (reward - r(c, a)) on the steps that entered it (r_max until seen).
+  the mean of (reward - r(c, a)) over the steps that entered it from pairs (c, a) whose
+  step reward has been seen (r_max until it has been entered; a step reward of 0 is
+  assumed for entries from pairs never seen otherwise).
 """
 
 from __future__ import annotations
@@ -266,9 +268,6 @@ class RAMRmax(AgentBase):
         self.pairs_ = int(live_types.size * m)
         self._live_pairs = np.zeros((k, m), dtype=bool)
         self._live_pairs[live_types] = True
-        if self.learn_reward:
-            top = float(np.max(ram.reward[~ram.terminal])) if (~ram.terminal).any() else 0.0
-            del top
         live_rewards = ram.reward[self._live_pairs]
         if self.planner is None:
             ssp = self._gamma < 1.0 or (not self.learn_reward and bool((live_rewards < 0).all()))
@@ -293,8 +292,8 @@ class RAMRmax(AgentBase):
         if self.learn_reward:
             self.reward_sum_ = np.zeros((k, m))
             self.reward_n_ = np.zeros((k, m))
-            self.term_sum_ = np.zeros(k)
-            self.term_n_ = np.zeros(k)
+            self.entry_sum_ = np.zeros((k, k, m))     # [terminal type, type, action]
+            self.entry_n_ = np.zeros((k, k, m))
             self.term_value_[self._term] = self._r_max
             self.reward_[~ram.terminal] = self._r_max
         self.Q_ = np.full((n, m), self._r_max)                          # line 4
@@ -405,15 +404,19 @@ class RAMRmax(AgentBase):
     def _learn_reward(self, s: int, a: int, s2: int, r: float) -> None:
         c, c2 = int(self._kappa[s]), int(self._kappa[s2])
         if self._term[s2]:
-            step = self.reward_[c, a] if self.reward_n_[c, a] else 0.0
-            self.term_sum_[c2] += r - step
-            self.term_n_[c2] += 1
-            self.term_value_[self._kappa == c2] = self.term_sum_[c2] / self.term_n_[c2]
-            self.Q_[self._kappa == c2] = self.term_sum_[c2] / self.term_n_[c2]
+            self.entry_sum_[c2, c, a] += r
+            self.entry_n_[c2, c, a] += 1
         else:
             self.reward_sum_[c, a] += r
             self.reward_n_[c, a] += 1
             self.reward_[c, a] = self.reward_sum_[c, a] / self.reward_n_[c, a]
+        step = np.where(self.reward_n_ > 0, self.reward_, 0.0)           # (k, m)
+        entered = self.entry_n_.sum(axis=(1, 2)) > 0
+        for ct in np.flatnonzero(entered):
+            value = ((self.entry_sum_[ct] - self.entry_n_[ct] * step).sum()
+                     / self.entry_n_[ct].sum())
+            self.term_value_[self._kappa == ct] = value
+            self.Q_[self._kappa == ct] = value
 
     # -- state -----------------------------------------------------------------------------
     def _array_state(self) -> dict[str, np.ndarray]:
@@ -422,7 +425,7 @@ class RAMRmax(AgentBase):
                "reward": self.reward_, "term_value": self.term_value_}
         if self.learn_reward:
             out.update(reward_sum=self.reward_sum_, reward_n=self.reward_n_,
-                       term_sum=self.term_sum_, term_n=self.term_n_)
+                       entry_sum=self.entry_sum_, entry_n=self.entry_n_)
         return out
 
     def _scalar_state(self) -> dict[str, Any]:

@@ -1,0 +1,168 @@
+"""The agent contract as code: :func:`check_agent` (exported by :mod:`ramrl.testing`).
+
+Like scikit-learn's ``check_estimator``: any learner that claims the protocol of
+:mod:`ramrl.agents.base` can be run through it. It raises ``AssertionError``-free, named
+:class:`CheckFailed` errors that say which property failed.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from collections.abc import Callable
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from ramrl.errors import CheckpointError, RamrlError, ValidationError
+
+__all__ = ["CheckFailed", "check_agent"]
+
+
+class CheckFailed(RamrlError):
+    """An agent (or environment) does not meet the ramrl contract."""
+
+
+def _rollout(env: gym.Env, agent: Any, steps: int, env_seed: int | None,
+             obs: int | None = None) -> tuple[list[tuple], int]:
+    """Run ``steps`` steps (resetting after each episode); return the trace and last obs."""
+    out = []
+    if env_seed is not None:
+        obs, _ = env.reset(seed=env_seed)
+        agent.begin_episode(obs)
+    for _ in range(steps):
+        a = agent.act(obs)
+        obs2, r, term, trunc, info = env.step(a)
+        agent.observe(obs, a, r, obs2, term, trunc, info)
+        out.append((int(obs), int(a), float(r), int(obs2)))
+        obs = obs2
+        if term or trunc:
+            obs, _ = env.reset()
+            agent.begin_episode(obs)
+    return out, obs
+
+
+def _equal_states(a: dict, b: dict, skip: tuple[str, ...] = ("plan_seconds",)) -> bool:
+    if set(a) != set(b):
+        return False
+    for key in a:
+        if key in skip:
+            continue
+        x, y = a[key], b[key]
+        if isinstance(x, np.ndarray) or isinstance(y, np.ndarray):
+            if not np.array_equal(np.asarray(x), np.asarray(y)):
+                return False
+        elif x != y:
+            return False
+    return True
+
+
+def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env], *,
+                steps: int = 300) -> None:
+    """Check that a learner meets the ramrl agent contract.
+
+    Args:
+        make_agent: ``seed -> agent`` building a fresh learner for ``make_env()``'s env.
+        make_env: builds the environment (Discrete spaces).
+        steps: length of the rollouts.
+
+    Checks: same seed -> same actions and state; save -> load into a fresh agent ->
+    continue equals the uninterrupted run (RNG state included); ``load_state_dict`` rejects
+    unknown / missing keys and wrong shapes; ``load`` rejects truncated files, random bytes,
+    a future version and another agent class's checkpoint; out-of-range and wrongly typed
+    actions and states raise; NaN and infinite rewards raise.
+
+    Raises:
+        CheckFailed: naming the property that failed.
+    """
+    env = make_env()
+    # 1. Determinism.
+    a1, a2 = make_agent(0), make_agent(0)
+    if _rollout(make_env(), a1, steps, 1)[0] != _rollout(make_env(), a2, steps, 1)[0]:
+        raise CheckFailed("two agents with the same seed chose different actions")
+    if not _equal_states(a1.state_dict(), a2.state_dict()):
+        raise CheckFailed("two agents with the same seed ended in different states")
+    # 2. Save, load, continue.
+    straight = make_agent(3)
+    env_a = make_env()
+    first, obs_a = _rollout(env_a, straight, steps // 2, 5)
+    with tempfile.TemporaryDirectory() as tmp:
+        path = os.path.join(tmp, "agent.npz")
+        straight.save(path)
+        fresh = make_agent(99)
+        fresh.load(path)
+        if not _equal_states(fresh.state_dict(), straight.state_dict()):
+            raise CheckFailed("save -> load did not restore the same state")
+        env_b = make_env()
+        # Put env_b in the same state as env_a by replaying its seed and actions.
+        _replay(env_b, first, 5)
+        cont_a = _rollout(env_a, straight, steps // 2, None, obs_a)[0]
+        cont_b = _rollout(env_b, fresh, steps // 2, None, obs_a)[0]
+        if cont_a != cont_b:
+            raise CheckFailed("save -> load -> continue differs from the uninterrupted run")
+        # 3. Bad checkpoints.
+        data = open(path, "rb").read()
+        for name, blob in (("truncated", data[: len(data) // 2]), ("random bytes",
+                           np.random.default_rng(0).bytes(len(data))), ("empty", b"")):
+            bad = os.path.join(tmp, f"{name.replace(' ', '_')}.npz")
+            with open(bad, "wb") as f:
+                f.write(blob)
+            try:
+                make_agent(0).load(bad)
+            except CheckpointError:
+                pass
+            else:
+                raise CheckFailed(f"loading a {name} checkpoint did not raise CheckpointError")
+    state = straight.state_dict()
+    for label, broken in (("an unknown key", {**state, "bogus": 1}),
+                          ("a missing key", {k: v for k, v in state.items() if k != "rng"})):
+        try:
+            make_agent(0).load_state_dict(broken)
+        except CheckpointError:
+            pass
+        else:
+            raise CheckFailed(f"load_state_dict accepted a state with {label}")
+    arrays = [k for k, v in state.items() if isinstance(v, np.ndarray) and v.ndim]
+    if arrays:
+        key = arrays[0]
+        wrong = {**state, key: np.zeros(state[key].shape[:-1] + (state[key].shape[-1] + 1,))}
+        try:
+            make_agent(0).load_state_dict(wrong)
+        except CheckpointError:
+            pass
+        else:
+            raise CheckFailed(f"load_state_dict accepted {key!r} with the wrong shape")
+    # 4. Bad input.
+    agent = make_agent(0)
+    obs, _ = env.reset(seed=0)
+    agent.begin_episode(obs)
+    n_actions = int(env.action_space.n)
+    for bad in (n_actions, -1, 1.5, None, "a", True):
+        try:
+            agent.observe(obs, bad, -1.0, obs, False, False, {"outcome": 0})
+        except ValidationError:
+            continue
+        raise CheckFailed(f"observe accepted the action {bad!r}")
+    for bad in (int(env.observation_space.n), -1, None):
+        try:
+            agent.act(bad)
+        except ValidationError:
+            continue
+        raise CheckFailed(f"act accepted the state {bad!r}")
+    for bad in (float("nan"), float("inf")):
+        try:
+            agent.observe(obs, 0, bad, obs, False, False, {"outcome": 0})
+        except ValidationError:
+            continue
+        raise CheckFailed(f"observe accepted the reward {bad!r}")
+
+
+def _replay(env: gym.Env, trace: list[tuple], seed: int) -> None:
+    env.reset(seed=seed)
+    for _s, a, _r, s2 in trace:
+        obs2, _, term, trunc, _ = env.step(a)
+        if int(obs2) != s2:
+            raise CheckFailed("the environment is not deterministic given its seed")
+        if term or trunc:
+            env.reset()

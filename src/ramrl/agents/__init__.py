@@ -1,0 +1,12 @@
+"""Learners: RAM-Rmax (the paper's Algorithm 1), Rmax and Q-learning.
+
+All follow the protocol of :mod:`ramrl.agents.base` (``begin_episode``, ``act``,
+``observe``, ``state_dict`` / ``load_state_dict``, ``save`` / ``load``).
+"""
+
+from ramrl.agents.base import Agent, AgentBase
+from ramrl.agents.q_learning import QLearning
+from ramrl.agents.ram_rmax import RAMRmax
+from ramrl.agents.rmax import Rmax
+
+__all__ = ["Agent", "AgentBase", "QLearning", "RAMRmax", "Rmax"]
