@@ -14,7 +14,10 @@ Quick start::
     plan = ramrl.solve(ram, gamma=1.0)
 """
 
-from ramrl import errors
+from ramrl import (
+    envs,  # registers the ramrl/ Gymnasium ids
+    errors,
+)
 from ramrl.mdp import MDP
 from ramrl.planning import (
     TIE_TOL,
@@ -40,6 +43,7 @@ __all__ = [
     "PolicyEvaluation",
     "__version__",
     "bellman_backup",
+    "envs",
     "errors",
     "evaluate_policy",
     "from_mdp",

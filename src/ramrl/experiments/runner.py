@@ -28,6 +28,7 @@ import gymnasium as gym
 import numba
 import numpy as np
 
+import ramrl.envs  # noqa: F401  (registers the ramrl/... Gymnasium ids in workers)
 from ramrl.agents import QLearning, RAMRmax, Rmax
 from ramrl.agents.q_learning import q_act, q_update
 from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step
@@ -383,3 +384,40 @@ def _compiled_episode(base: Any, agent: Any, s: int, cap: int) -> tuple[float, i
     if status < 0:
         agent._after_step(status if status != -5 else -1, 0, 0.0, s, 0, int(last))
     return ret, int(steps), int(last)
+
+
+def run_unit(spec: Any, progress: Callable[[int], None] | None = None):
+    """The default unit function of a sweep: one agent, one experiment, all its episodes.
+
+    Builds the environment ``spec.env`` and the learner ``spec.agent`` (kind and params, see
+    :data:`AGENT_KINDS`), seeds them from the unit's stable key
+    (:func:`ramrl.experiments.seeding.unit_seeds`: the environment's stream is shared by
+    the agents of one experiment by default, so they face the same seed), and returns the
+    rows of :func:`run_episodes` plus ``agent``, ``experiment`` and ``seed`` (the
+    environment seed).
+
+    Returns:
+        A :class:`pandas.DataFrame`, one row per episode.
+    """
+    import pandas as pd
+
+    from ramrl.experiments.seeding import unit_seeds
+
+    seeds = unit_seeds(spec)
+    env = gym.make(spec.env.id, **dict(spec.env.kwargs))
+    ram = getattr(env.unwrapped, "ram", None)
+    if ram is None:
+        raise ValidationError(f"environment {spec.env.id!r} exposes no RAM (env.unwrapped.ram)"
+                              f"; wrap it in ramrl.envs.RAMWrapper")
+    agent = make_agent(spec.agent.kind, ram, dict(spec.agent.params), seeds.agent_rng())
+    rows = run_episodes(env, agent, spec.agent.episodes, env_seed=seeds.env_seed,
+                        max_episode_steps=spec.env.max_episode_steps,
+                        on_episode=(lambda _e: progress(1)) if progress else None)
+    frame = pd.DataFrame(rows)
+    frame.insert(0, "agent", spec.agent.id)
+    frame.insert(1, "experiment", int(spec.experiment))
+    # The seed is a 64-bit unsigned integer; stored as uint64 so parquet and CSV keep it exact.
+    frame.insert(2, "seed", np.full(len(frame), seeds.env_seed, dtype=np.uint64))
+    frame["known_pairs"] = frame["known_pairs"].astype("Int64")
+    frame["pairs"] = frame["pairs"].astype("Int64")
+    return frame
