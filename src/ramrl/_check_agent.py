@@ -15,13 +15,10 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from ramrl.errors import CheckpointError, RamrlError, ValidationError
+from ramrl.errors import CheckpointError, ValidationError
+from ramrl.testing import CheckFailure as CheckFailed
 
-__all__ = ["CheckFailed", "check_agent"]
-
-
-class CheckFailed(RamrlError):
-    """An agent (or environment) does not meet the ramrl contract."""
+__all__ = ["check_agent"]
 
 
 def _rollout(env: gym.Env, agent: Any, steps: int, env_seed: int | None,

@@ -29,7 +29,7 @@ from ramrl.errors import RamrlError
 from ramrl.mdp import MDP
 from ramrl.ram import RAM, to_mdp
 
-__all__ = ["BAD_ACTIONS", "CheckFailure", "check_env"]
+__all__ = ["BAD_ACTIONS", "CheckFailure", "check_agent", "check_env"]
 
 #: Actions every env must reject (besides ``n``, the number of actions).
 BAD_ACTIONS: tuple[Any, ...] = (-1, 1.5, None, "a")
@@ -330,3 +330,5 @@ def _check_pickle(env: gym.Env, seed: int) -> None:
 # ---------------------------------------------------------------------------------------
 # check_agent(AgentClass): reserved for the lead (issue 2, item 7) -- add it below.
 # ---------------------------------------------------------------------------------------
+
+from ramrl._check_agent import check_agent  # noqa: E402  (it uses CheckFailure above)

@@ -8,10 +8,10 @@ import pytest
 
 import ramrl
 import ramrl.envs  # noqa: F401  (registers the envs)
-from ramrl._check_agent import check_agent
 from ramrl.agents import QLearning, RAMRmax, Rmax
 from ramrl.errors import CheckpointError, ValidationError
 from ramrl.experiments.runner import make_agent, run_episodes
+from ramrl.testing import check_agent
 
 SMALL = """\
 +-+-+-+-+
