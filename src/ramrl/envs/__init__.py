@@ -9,6 +9,8 @@ Importing this module registers the Gymnasium ids:
 * ``ramrl/MarbleMaze-v0`` -- the paper's 9x9 marble maze (Figure 3), the shipped layout
   ``marble_maze``, with no time limit (``max_episode_steps=None``: the paper's runs end only
   in a pit or the goal; pass ``max_episode_steps=`` to ``gymnasium.make`` to add one).
+* ``ramrl/RobotNavigation-v0`` -- the simulated robot of the paper's robot experiments
+  (:mod:`ramrl.envs.robot`; resolution and room are parameters).
 
 Every ramrl environment exposes ``env.unwrapped.ram`` (a :class:`ramrl.RAM`),
 ``env.unwrapped.mdp`` (``ramrl.to_mdp(ram)``) and reports ``info["outcome"]`` on each step.
@@ -160,6 +162,11 @@ def _register() -> None:
     if "ramrl/MarbleMaze-v0" not in gym.registry:
         gym.register(id="ramrl/MarbleMaze-v0", entry_point=entry,
                      kwargs={"layout": "marble_maze"}, max_episode_steps=None)
+    if "ramrl/RobotNavigation-v0" not in gym.registry:
+        # No TimeLimit: the env truncates itself at max_steps (default 1000) so that it can
+        # report the episode outcome "truncated" in info.
+        gym.register(id="ramrl/RobotNavigation-v0",
+                     entry_point="ramrl.envs.robot:RobotNavigationEnv")
 
 
 _register()
