@@ -19,7 +19,7 @@ PROBABILITY_ATOL = 1e-9
 
 def int_array(name: str, value: object, shape: tuple[int | None, ...],
               low: int | None = None, high: int | None = None,
-              allow: int | None = None) -> np.ndarray:
+              allow: int | None = None, hint: str = "") -> np.ndarray:
     """Return ``value`` as an int64 array of the given shape with entries in [low, high).
 
     Args:
@@ -29,6 +29,7 @@ def int_array(name: str, value: object, shape: tuple[int | None, ...],
         low: smallest allowed value (inclusive), or ``None``.
         high: largest allowed value (exclusive), or ``None``.
         allow: one extra value that is allowed outside the range (e.g. ``-1``).
+        hint: appended to a shape error, e.g. where the expected lengths come from.
 
     Raises:
         ShapeError: the rank or a length differs.
@@ -43,7 +44,9 @@ def int_array(name: str, value: object, shape: tuple[int | None, ...],
             arr = arr.astype(np.int64)
         else:
             raise ValidationError(f"{name} must hold integers, got dtype {arr.dtype}")
-    _check_shape(name, arr, shape)
+    _check_shape(name, arr, shape, hint)
+    if arr.dtype.kind == "u" and arr.size and int(arr.max()) > np.iinfo(np.int64).max:
+        raise ValidationError(f"{name} has values too large for int64 (max {arr.max()})")
     arr = arr.astype(np.int64, copy=True)
     if arr.size:
         bad = np.ones(arr.shape, dtype=bool)
@@ -65,7 +68,8 @@ def int_array(name: str, value: object, shape: tuple[int | None, ...],
     return arr
 
 
-def float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
+def float_array(name: str, value: object, shape: tuple[int | None, ...],
+                hint: str = "") -> np.ndarray:
     """Return ``value`` as a finite float64 array of the given shape.
 
     Raises:
@@ -76,7 +80,7 @@ def float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.n
         arr = np.array(value, dtype=np.float64)
     except (TypeError, ValueError) as exc:
         raise ValidationError(f"{name} must hold numbers: {exc}") from None
-    _check_shape(name, arr, shape)
+    _check_shape(name, arr, shape, hint)
     if not np.all(np.isfinite(arr)):
         index = tuple(int(i) for i in np.argwhere(~np.isfinite(arr))[0])
         raise ValidationError(
@@ -84,24 +88,27 @@ def float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.n
     return arr
 
 
-def bool_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
+def bool_array(name: str, value: object, shape: tuple[int | None, ...],
+               hint: str = "") -> np.ndarray:
     """Return ``value`` as a bool array of the given shape (0/1 integers are accepted)."""
     arr = np.asarray(value)
     if arr.dtype.kind != "b":
         if arr.dtype.kind in "iu" and np.all((arr == 0) | (arr == 1)):
             arr = arr.astype(bool)
         else:
-            raise ValidationError(f"{name} must hold booleans, got dtype {arr.dtype}")
-    _check_shape(name, arr, shape)
+            raise ValidationError(f"{name} must hold booleans (or 0/1), got dtype "
+                                  f"{arr.dtype}")
+    _check_shape(name, arr, shape, hint)
     return arr.copy()
 
 
-def _check_shape(name: str, arr: np.ndarray, shape: tuple[int | None, ...]) -> None:
+def _check_shape(name: str, arr: np.ndarray, shape: tuple[int | None, ...],
+                 hint: str = "") -> None:
     if arr.ndim != len(shape) or any(
             want is not None and got != want for got, want in zip(arr.shape, shape,
                                                                     strict=False)):
         expected = "(" + ", ".join("any" if s is None else str(s) for s in shape) + ")"
-        raise ShapeError(f"{name} must have shape {expected}, got {arr.shape}")
+        raise ShapeError(f"{name} must have shape {expected}{hint}, got {arr.shape}")
 
 
 def probability_rows(name: str, table: np.ndarray, skip: np.ndarray | None = None,
@@ -118,18 +125,22 @@ def probability_rows(name: str, table: np.ndarray, skip: np.ndarray | None = Non
         ProbabilityError: a negative entry, or a row whose sum differs from 1 by more than
             :data:`PROBABILITY_ATOL`.
     """
-    neg = (table < 0).any(axis=-1)
+    neg = table < 0
+    if skip is not None:
+        neg = neg & ~skip[..., None]
+    if neg.any():
+        index = tuple(int(i) for i in np.argwhere(neg)[0])
+        label = describe(index[:-1]) if describe else ", ".join(map(str, index[:-1]))
+        raise ProbabilityError(f"{name}[{label}] has a negative entry: entry {index[-1]} = "
+                               f"{table[index]:.6g}")
     sums = table.sum(axis=-1)
-    bad_sum = np.abs(sums - 1.0) > PROBABILITY_ATOL
-    for mask, what in ((neg, "has a negative entry"), (bad_sum, None)):
-        if skip is not None:
-            mask = mask & ~skip
-        if mask.any():
-            index = tuple(int(i) for i in np.argwhere(mask)[0])
-            label = describe(index) if describe else ", ".join(map(str, index))
-            if what is None:
-                what = f"sums to {sums[index]:.12g}, not 1"
-            raise ProbabilityError(f"{name}[{label}] {what}")
+    bad = np.abs(sums - 1.0) > PROBABILITY_ATOL
+    if skip is not None:
+        bad = bad & ~skip
+    if bad.any():
+        index = tuple(int(i) for i in np.argwhere(bad)[0])
+        label = describe(index) if describe else ", ".join(map(str, index))
+        raise ProbabilityError(f"{name}[{label}] sums to {sums[index]:.12g}, not 1")
 
 
 def names(field: str, value: Sequence[str] | None, length: int) -> tuple[str, ...] | None:

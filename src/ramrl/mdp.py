@@ -33,7 +33,7 @@ class MDP:
 
     Raises:
         ShapeError: shapes disagree.
-        ValidationError: NaN or infinite entries.
+        ValidationError: NaN or infinite entries, or entries that are not numbers.
         ProbabilityError: a row of P is not a probability vector, or a terminal state's row
             is not a self-loop.
     """
@@ -48,10 +48,14 @@ class MDP:
         n, m = R.shape
         if n == 0 or m == 0:
             raise ValidationError(f"R must have at least one state and action, got {R.shape}")
-        terminal = v.bool_array("terminal", self.terminal, (n,))
+        terminal = v.bool_array("terminal", self.terminal, (n,),
+                                hint=f" (n = {n} states, from R's shape (n, m))")
         P = self.P
         if not sp.issparse(P):
-            dense = np.asarray(P, dtype=np.float64)
+            try:
+                dense = np.asarray(P, dtype=np.float64)
+            except (TypeError, ValueError) as exc:
+                raise ValidationError(f"P must be a matrix of numbers: {exc}") from None
             if dense.shape == (n, m, n):
                 dense = dense.reshape(n * m, n)
             P = dense
@@ -61,29 +65,39 @@ class MDP:
             raise ValidationError(f"P must be a matrix of numbers: {exc}") from None
         if P.shape != (n * m, n):
             raise ShapeError(f"P must have shape (n*m, n) = ({n * m}, {n}) for R of shape "
-                             f"{R.shape}, got {P.shape}")
+                             f"(n, m) = {R.shape}, got {P.shape}")
+        P = P.copy()
         P.sum_duplicates()
         P.sort_indices()
-        if not np.all(np.isfinite(P.data)):
-            raise ValidationError("P has NaN or infinite entries")
+        rows = np.repeat(np.arange(n * m), np.diff(P.indptr))
+        bad = ~np.isfinite(P.data)
+        if bad.any():
+            e = int(np.argmax(bad))
+            raise ValidationError(f"P[{rows[e]}, {P.indices[e]}] = {P.data[e]} (state "
+                                  f"{rows[e] // m}, action {rows[e] % m}) is not finite")
         if (P.data < 0).any():
-            row = int(np.searchsorted(P.indptr, np.argmax(P.data < 0), side="right") - 1)
-            raise ProbabilityError(f"P row {row} (state {row // m}, action {row % m}) has a "
-                                   f"negative entry")
+            e = int(np.argmax(P.data < 0))
+            row = int(rows[e])
+            raise ProbabilityError(f"P[{row}, {P.indices[e]}] = {P.data[e]:.6g} (state "
+                                   f"{row // m}, action {row % m}) is negative")
+        P.eliminate_zeros()
         sums = np.asarray(P.sum(axis=1)).ravel()
         bad = np.flatnonzero(np.abs(sums - 1) > v.PROBABILITY_ATOL)
         if bad.size:
             row = int(bad[0])
             raise ProbabilityError(f"P row {row} (state {row // m}, action {row % m}) sums to "
                                    f"{sums[row]:.12g}, not 1")
-        for s in np.flatnonzero(terminal):
-            for a in range(m):
-                r = s * m + a
-                cols = P.indices[P.indptr[r]:P.indptr[r + 1]]
-                if not (cols.size == 1 and cols[0] == s):
-                    raise ProbabilityError(
-                        f"P row {r} (terminal state {s}, action {a}) must be a self-loop: "
-                        f"terminal states are absorbing")
+        # Terminal states are absorbing: each of their rows is exactly one self-loop.
+        trows = (np.flatnonzero(terminal)[:, None] * m + np.arange(m)).ravel()
+        starts = P.indptr[trows]
+        single = np.diff(P.indptr)[trows] == 1
+        loop = np.zeros(trows.size, dtype=bool)
+        loop[single] = P.indices[starts[single]] == trows[single] // m
+        if not loop.all():
+            r = int(trows[np.argmin(loop)])
+            raise ProbabilityError(
+                f"P row {r} (terminal state {r // m}, action {r % m}) must be a self-loop: "
+                f"terminal states are absorbing")
         P.data.setflags(write=False)
         R.setflags(write=False)
         terminal.setflags(write=False)

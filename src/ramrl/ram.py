@@ -32,6 +32,7 @@ construction C = S, O = S, kappa(s) = s, eta(s, s') = s' (or its compact equival
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -98,12 +99,14 @@ class RAM:
         if k == 0 or m == 0:
             raise ValidationError(f"reward must have at least one type and one action, "
                                   f"got shape {reward.shape}")
-        terminal = v.bool_array("terminal", self.terminal, (k,))
+        khint = f" (k = {k} types, from reward's shape (k, m))"
+        terminal = v.bool_array("terminal", self.terminal, (k,), hint=khint)
         kappa = v.int_array("kappa", self.kappa, (None,), 0, k)
         n = kappa.shape[0]
         if n == 0:
             raise ValidationError("kappa must have at least one state, got 0")
-        eta = v.int_array("eta", self.eta, (n, None), 0, n, allow=-1)
+        eta = v.int_array("eta", self.eta, (n, None), 0, n, allow=-1,
+                          hint=f" (n = {n} states, from kappa's length)")
         l = eta.shape[1]
         if l == 0:
             raise ValidationError("eta must have at least one outcome column, got 0")
@@ -112,12 +115,14 @@ class RAM:
         set_(self, "action_names", v.names("action_names", self.action_names, m))
         set_(self, "outcome_names", v.names("outcome_names", self.outcome_names, l))
         if self.t is not None:
-            t = v.float_array("t", self.t, (k, m, l))
-            v.probability_rows("t", t, skip=np.broadcast_to(terminal[:, None], (k, m)),
-                               describe=self._describe_ta)
+            t = v.float_array("t", self.t, (k, m, l),
+                              hint=f" (k, m from reward's shape {reward.shape}, l = {l} "
+                                   f"from eta's shape {eta.shape})")
+            live_type = np.broadcast_to(terminal[:, None], (k, m))
+            v.probability_rows("t", t, skip=live_type, describe=self._describe_ta)
             # Footnote 2: an outcome that eta says cannot occur from s must have no mass.
-            live = ~terminal[kappa]
-            reach = (t[kappa].max(axis=1) > 0) & (eta < 0) & live[:, None]
+            mass = (t > 0).any(axis=1) & ~terminal[:, None]             # (k, l)
+            reach = mass[kappa] & (eta < 0)
             if reach.any():
                 s, o = (int(i) for i in np.argwhere(reach)[0])
                 c = int(kappa[s])
@@ -161,6 +166,18 @@ class RAM:
     def terminal_value(self) -> np.ndarray:
         """(n,) float: V(s) of each state if it is terminal (``reward[kappa[s], 0]``), else 0."""
         return np.where(self.terminal_states, self.reward[self.kappa, 0], 0.0)
+
+    @functools.cached_property
+    def _kernel_structure(self) -> tuple[np.ndarray, np.ndarray]:
+        """(kappa, eta) as the planning kernels read them: kappa as uint8 / uint16 / int32
+        (the smallest that holds k), eta as int32 (int64 if n >= 2**31) with each -1 replaced
+        by the state itself (t is 0 there). Computed once per RAM; read-only."""
+        k, n = self.n_types, self.n_states
+        kdt = np.uint8 if k <= 256 else np.uint16 if k <= 65536 else np.int32
+        edt = np.int32 if n < 2**31 else np.int64
+        kappa = _frozen(self.kappa.astype(kdt))
+        eta = np.where(self.eta < 0, np.arange(n)[:, None], self.eta).astype(edt)
+        return kappa, _frozen(np.ascontiguousarray(eta))
 
     def with_t(self, t: np.ndarray | None) -> RAM:
         """Return a copy of this RAM with another relocatable action model (validated)."""
@@ -287,9 +304,17 @@ def representation_size(model: RAM | MDP, bits: float = 32) -> dict[str, object]
     """Representation sizes of a model: the paper's formulas and the bytes actually held.
 
     For a RAM, k and l are its own; for an MDP, the RAM size is that of ``from_mdp(model)``
-    (one type per state). h is measured as the largest number of non-zero successors of any
-    non-terminal (s, a) in the flat model. For the paper's grid-world parameters (k = 16,
-    m = 4, l = 5) ``ram`` is exactly 4n + 320B + 5n log n.
+    (one type per state, compact form). h is measured as the largest number of non-zero
+    successors of any non-terminal (s, a) in the flat model (for a RAM structure without t,
+    the largest number of distinct possible successors of a state, an upper bound). For
+    the paper's grid-world parameters (k = 16, m = 4, l = 5) ``ram`` is exactly
+    4n + 320B + 5n log n. Logs are base 2 and not rounded up to whole bits.
+
+    Measured values differ from the paper's worked example for a concrete grid: the paper
+    takes k = 16 wall patterns and h = 4 successors (sparse size 16n log n + 16nB), while a
+    model with pit and goal types has k = 18, and a blocked move merges into "stay", so a
+    cell next to a wall has h = 3 distinct successors. :func:`size_formulas` evaluates the
+    formulas with any parameters, e.g. the paper's.
 
     Args:
         model: a :class:`RAM` (with t) or a :class:`ramrl.MDP`.
@@ -297,26 +322,38 @@ def representation_size(model: RAM | MDP, bits: float = 32) -> dict[str, object]
 
     Returns:
         A dict with keys ``standard``, ``sparse``, ``ram`` (bits, floats), ``params``
-        (n, m, k, l, h, B) and ``bytes`` (the numpy/scipy arrays' ``nbytes``: ``ram`` and
-        ``mdp``).
+        (n, m, k, l, h, B) and ``bytes`` (the numpy/scipy arrays' ``nbytes``: ``ram``, and
+        ``mdp`` for the CSR flat model, ``None`` for a RAM structure without t).
+
+    Raises:
+        ValidationError: ``model`` is neither a RAM nor an MDP, or ``bits`` is not > 0.
     """
     from ramrl.mdp import MDP
 
+    bits = v.real("bits", bits, 0.0, None, low_open=True)
     if isinstance(model, RAM):
-        ram, mdp = model, to_mdp(model)
+        ram = model
+        mdp = to_mdp(model) if model.t is not None else None
     elif isinstance(model, MDP):
         mdp, ram = model, from_mdp(model)
     else:
         raise ValidationError(f"model must be a ramrl.RAM or ramrl.MDP, got "
                               f"{type(model).__name__}")
-    live_rows = np.repeat(~mdp.terminal, mdp.n_actions)
-    nnz = np.diff(mdp.P.indptr)[live_rows]
+    if mdp is not None:
+        live_rows = np.repeat(~mdp.terminal, mdp.n_actions)
+        nnz = np.diff(mdp.P.indptr)[live_rows]
+    else:
+        # A RAM structure (no t): the distinct possible successors of each live state bound h.
+        eta = np.sort(ram.eta[~ram.terminal_states], axis=1)
+        nnz = ((eta[:, 1:] != eta[:, :-1]) & (eta[:, 1:] >= 0)).sum(axis=1) + (eta[:, 0] >= 0)
     h = int(nnz.max()) if nnz.size else 1
     n, m, k, l = ram.n_states, ram.n_actions, ram.n_types, ram.n_outcomes
     sizes: dict[str, object] = dict(size_formulas(n, m, k, l, h, bits))
     sizes["params"] = {"n": n, "m": m, "k": k, "l": l, "h": h, "B": bits}
-    ram_bytes = sum(a.nbytes for a in (ram.kappa, ram.t, ram.eta, ram.reward, ram.terminal))
-    mdp_bytes = (mdp.P.data.nbytes + mdp.P.indices.nbytes + mdp.P.indptr.nbytes
-                 + mdp.R.nbytes + mdp.terminal.nbytes)
-    sizes["bytes"] = {"ram": int(ram_bytes), "mdp": int(mdp_bytes)}
+    ram_bytes = sum(a.nbytes for a in (ram.kappa, ram.t, ram.eta, ram.reward, ram.terminal)
+                    if a is not None)
+    mdp_bytes = None if mdp is None else int(
+        mdp.P.data.nbytes + mdp.P.indices.nbytes + mdp.P.indptr.nbytes + mdp.R.nbytes
+        + mdp.terminal.nbytes)
+    sizes["bytes"] = {"ram": int(ram_bytes), "mdp": mdp_bytes}
     return sizes
