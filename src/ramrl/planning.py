@@ -50,6 +50,7 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from ramrl import _validate as v
+from ramrl._linalg import solve_mmatrix
 from ramrl.errors import ConvergenceError, ProbabilityError, ValidationError
 from ramrl.mdp import MDP
 from ramrl.ram import RAM
@@ -461,7 +462,11 @@ def _repair_proper(policy, kappa, eta, t, term, known):
 @numba.njit(cache=True)
 def _ram_evaluate_dense(policy, kappa, eta, t, reward, term, term_value, gamma, known,
                         r_max, trapped, V):
-    """V <- exact value of ``policy`` (dense LU). Fixed states: terminal, unknown, trapped."""
+    """V <- exact value of ``policy``. Fixed states: terminal, unknown, trapped.
+
+    The matrix is a nonsingular M-matrix (the policy is proper, or gamma < 1), so it is
+    solved by sparsity-following elimination without pivoting (:mod:`ramrl._linalg`).
+    """
     n, l = eta.shape
     A = np.zeros((n, n))
     b = np.zeros(n)
@@ -481,7 +486,7 @@ def _ram_evaluate_dense(policy, kappa, eta, t, reward, term, term_value, gamma, 
                 p = t[c, a, o]
                 if p > 0.0:
                     A[s, eta[s, o]] -= gamma * p
-    V[:] = np.linalg.solve(A, b)
+    V[:] = solve_mmatrix(A, b)
     for s in range(n):
         if trapped[s]:
             V[s] = -np.inf
