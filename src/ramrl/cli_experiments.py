@@ -76,7 +76,7 @@ def figure4(out: str, experiments: int, runs: int | None, workers: int | None, b
 
 def _attach_optional() -> None:
     """Commands of the other reproductions, where their modules are present."""
-    for module, names in (("ramrl.cli_locks", ("reproduce_lower_bounds",)),
+    for module, names in (("ramrl.cli_locks", ("lower_bounds",)),
                           ("ramrl.cli_robot", ("figure5", "robot_resolution"))):
         try:
             mod = __import__(module, fromlist=list(names))
@@ -87,11 +87,11 @@ def _attach_optional() -> None:
             if isinstance(cmd, click.Command):
                 reproduce.add_command(cmd)
     try:
-        from ramrl.cli_locks import bounds
+        from ramrl.cli_locks import bounds, sample_complexity
     except ImportError:
         return
-    if isinstance(bounds, click.Command):
-        main.add_command(bounds)
+    main.add_command(bounds)
+    main.add_command(sample_complexity)
 
 
 _attach_optional()

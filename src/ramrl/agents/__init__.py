@@ -1,12 +1,15 @@
-"""Learners: RAM-Rmax (the paper's Algorithm 1), Rmax and Q-learning.
+"""Learners: RAM-Rmax (the paper's Algorithm 1), Rmax and Q-learning, and the
+combination-lock learners of the paper's "Learning Problems and Analysis" section.
 
 All follow the protocol of :mod:`ramrl.agents.base` (``begin_episode``, ``act``,
 ``observe``, ``state_dict`` / ``load_state_dict``, ``save`` / ``load``).
 """
 
 from ramrl.agents.base import Agent, AgentBase
+from ramrl.agents.explorer import Explorer, KappaOnlyRmax, eta_only_rmax
 from ramrl.agents.q_learning import QLearning
 from ramrl.agents.ram_rmax import RAMRmax
 from ramrl.agents.rmax import Rmax
 
-__all__ = ["Agent", "AgentBase", "QLearning", "RAMRmax", "Rmax"]
+__all__ = ["Agent", "AgentBase", "Explorer", "KappaOnlyRmax", "QLearning", "RAMRmax", "Rmax",
+           "eta_only_rmax"]

@@ -9,6 +9,9 @@ Importing this module registers the Gymnasium ids:
 * ``ramrl/MarbleMaze-v0`` -- the paper's 9x9 marble maze (Figure 3), the shipped layout
   ``marble_maze``, with no time limit (``max_episode_steps=None``: the paper's runs end only
   in a pit or the goal; pass ``max_episode_steps=`` to ``gymnasium.make`` to add one).
+* ``ramrl/CombinationLock-v0`` -- the paper's RAM combination locks (Figure 2):
+  ``gymnasium.make("ramrl/CombinationLock-v0", n=..., m=..., variant="eta-known" |
+  "kappa-known" | "both-known")`` (:mod:`ramrl.envs.combination_lock`).
 * ``ramrl/RobotNavigation-v0`` -- the simulated robot of the paper's robot experiments
   (:mod:`ramrl.envs.robot`; resolution and room are parameters).
 
@@ -162,6 +165,10 @@ def _register() -> None:
     if "ramrl/MarbleMaze-v0" not in gym.registry:
         gym.register(id="ramrl/MarbleMaze-v0", entry_point=entry,
                      kwargs={"layout": "marble_maze"}, max_episode_steps=None)
+    if "ramrl/CombinationLock-v0" not in gym.registry:
+        gym.register(id="ramrl/CombinationLock-v0",
+                     entry_point="ramrl.envs.combination_lock:CombinationLockEnv",
+                     kwargs={"n": 16, "m": 4, "variant": "both-known"})
     if "ramrl/RobotNavigation-v0" not in gym.registry:
         # No TimeLimit: the env truncates itself at max_steps (default 1000) so that it can
         # report the episode outcome "truncated" in info.
