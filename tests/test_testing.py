@@ -27,8 +27,14 @@ def test_grid_world_ids_are_registered():
 def test_check_env_on_every_registered_env(env_id):
     if env_id == "ramrl/MarbleMaze-v0" and not MAZE_FILE.exists():
         pytest.skip("marble_maze.txt not written yet")
-    summary = check_env(gym.make(env_id))
-    assert summary["steps"] == 10_000 and summary["chi_square_tests"] >= 1
+    env = gym.make(env_id)
+    summary = check_env(env)
+    assert summary["steps"] == 10_000
+    if getattr(env.unwrapped, "model_is_exact", True):
+        # Deterministic envs (the combination locks) have nothing to test by chi-square.
+        assert summary["chi_square_tests"] >= 1 or not summary["stochastic"]
+    else:   # an approximate RAM (the discretized robot): no tests against it
+        assert summary["chi_square_tests"] == 0
 
 
 @pytest.mark.parametrize("render_mode", [None, "ansi", "rgb_array"])

@@ -46,7 +46,7 @@ class CheckFailure(RamrlError, AssertionError):
 
 
 def check_env(env: gym.Env, *, seed: int = 0, n_steps: int = 10_000, alpha: float = 1e-3,
-              check_rewards: bool = True) -> dict[str, Any]:
+              check_rewards: bool = True, exact_model: bool | None = None) -> dict[str, Any]:
     """Check that ``env`` obeys Gymnasium's API and that its RAM is its true model.
 
     Pass a freshly made env (not yet reset): "step before reset raises" is checked on it
@@ -70,6 +70,10 @@ def check_env(env: gym.Env, *, seed: int = 0, n_steps: int = 10_000, alpha: floa
        action) against P, wherever every expected count is >= 5; the smallest p-value must
        exceed ``alpha`` divided by the number of tests (Bonferroni: a correct env fails
        with probability below ``alpha`` over seeds; at a fixed seed the result is fixed).
+       For an env whose RAM only approximates its dynamics (``exact_model=False``, by
+       default the env's ``model_is_exact`` attribute, e.g. the discretized robot), the
+       checks against P and eta and the chi-square tests are skipped; the outcome must
+       still be an int in [-1, l) and terminations and rewards must match.
     5. Actions ``m``, -1, 1.5, ``None`` and ``"a"`` raise; ``np.int64(0)`` works.
     6. Two copies reset with one seed give identical 5-tuples for 300 steps (and, if the
        env was seen to be stochastic, a different seed gives a different trajectory).
@@ -96,9 +100,12 @@ def check_env(env: gym.Env, *, seed: int = 0, n_steps: int = 10_000, alpha: floa
     _gymnasium_checks(env)
     ram = _ram_of(env)
     mdp = _check_model(env, ram)
-    summary = _check_dynamics(env, ram, mdp, seeds[0], n_steps, alpha, check_rewards)
+    if exact_model is None:
+        exact_model = bool(getattr(env.unwrapped, "model_is_exact", True))
+    summary = _check_dynamics(env, ram, mdp, seeds[0], n_steps, alpha, check_rewards,
+                              exact_model)
     _check_actions(env, ram, seeds[1])
-    _check_determinism(env, seeds[2], seeds[3], stochastic=summary.pop("stochastic"))
+    _check_determinism(env, seeds[2], seeds[3], stochastic=summary["stochastic"])
     _check_pickle(env, seeds[2])
     return summary
 
@@ -179,7 +186,7 @@ def _unique_outcome(ram: RAM, s: int, a: int, s2: int) -> tuple[int, int]:
 
 
 def _check_dynamics(env: gym.Env, ram: RAM, mdp: MDP, seed: int, n_steps: int,
-                    alpha: float, check_rewards: bool) -> dict[str, Any]:
+                    alpha: float, check_rewards: bool, exact: bool = True) -> dict[str, Any]:
     n, m, l = ram.n_states, ram.n_actions, ram.n_outcomes
     rng = np.random.default_rng(seed)
     P = mdp.P.tocsr()
@@ -195,7 +202,7 @@ def _check_dynamics(env: gym.Env, ram: RAM, mdp: MDP, seed: int, n_steps: int,
         obs, reward, terminated, truncated, info = env.step(a)
         s2 = int(obs)
         where = f"step {i} (state {s}, action {a} -> state {s2})"
-        if _prob(P, s * m + a, s2) <= 0:
+        if exact and _prob(P, s * m + a, s2) <= 0:
             raise _fail(f"{where}: a transition with probability 0 under the RAM's model")
         if bool(terminated) != bool(term_state[s2]):
             raise _fail(f"{where}: terminated = {terminated} but the RAM says state {s2} is "
@@ -206,7 +213,7 @@ def _check_dynamics(env: gym.Env, ram: RAM, mdp: MDP, seed: int, n_steps: int,
         if isinstance(o, bool) or not isinstance(o, int | np.integer) or not -1 <= o < l:
             raise _fail(f"{where}: info['outcome'] = {o!r} is not an int in [-1, {l})")
         o = int(o)
-        want, n_cand = _unique_outcome(ram, s, a, s2)
+        want, n_cand = _unique_outcome(ram, s, a, s2) if exact else (o, 1)
         if o != want:
             raise _fail(f"{where}: info['outcome'] = {o} but eta and t give "
                         f"{want if want >= 0 else f'no unique outcome ({n_cand} candidates)'}")
@@ -226,14 +233,14 @@ def _check_dynamics(env: gym.Env, ram: RAM, mdp: MDP, seed: int, n_steps: int,
     # Chi-square tests against t (per type, action) and P (per state, action).
     tests: list[tuple[str, float]] = []
     live_types = ~ram.terminal
-    for c in np.flatnonzero(live_types):
+    for c in np.flatnonzero(live_types) if exact else ():
         for a in range(m):
             _chi_square(outcome_counts[c, a], ram.t[c, a], f"t[type {c}, action {a}]", tests)
     uniq, counts = np.unique(keys, return_counts=True)
     pairs = uniq // n
     stochastic = bool(np.any(np.bincount(np.unique(pairs, return_inverse=True)[1]) > 1))
     bounds = np.flatnonzero(np.diff(pairs, prepend=-1))          # pairs is sorted
-    for lo, hi in zip(bounds, [*bounds[1:], pairs.size], strict=True):
+    for lo, hi in zip(bounds, [*bounds[1:], pairs.size], strict=True) if exact else ():
         pair = int(pairs[lo])
         cols = P.indices[P.indptr[pair]:P.indptr[pair + 1]]
         probs = P.data[P.indptr[pair]:P.indptr[pair + 1]]

@@ -700,6 +700,9 @@ class RobotNavigationEnv(gym.Env):
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    #: The RAM approximates the continuous dynamics (see docs/robot.md for how well), so
+    #: :func:`ramrl.testing.check_env` does not test sampled transitions against it.
+    model_is_exact = False
 
     def __init__(self, resolution: Sequence[int] = (40, 40, 10), room: Room | None = None,
                  params: RobotParams | None = None, backend: RobotBackend | None = None,
