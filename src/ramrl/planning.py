@@ -509,14 +509,25 @@ def _improve(Q, policy, term, trapped, tie_tol):
 
 @numba.njit(cache=True)
 def _ram_policy_iteration_dense(policy, kappa, eta, t, reward, term, term_value, gamma,
-                                known, r_max, tie_tol, max_iter, Q, V):
-    """Policy iteration in place (policy, Q, V). Returns (evaluations, converged, trapped)."""
+                                known, r_max, tie_tol, max_iter, Q, V, start_proper=False):
+    """Policy iteration in place (policy, Q, V). Returns (evaluations, converged, trapped).
+
+    ``start_proper=True`` asserts that the given policy is already proper for this model
+    (e.g. it was proper before and the model only gained transitions), which skips the
+    first properness repair; later policies are repaired whenever they change.
+    """
     n = kappa.shape[0]
     m = t.shape[1]
     trapped = np.zeros(n, np.bool_)
-    indptr, indices, row_exit = _ram_successors(kappa, eta, t, term, known)
+    have_succ = False
+    indptr = np.zeros(1, np.int64)
+    indices = np.zeros(1, np.int64)
+    row_exit = np.zeros(1, np.bool_)
     for it in range(max_iter):
-        if gamma == 1.0:
+        if gamma == 1.0 and not (it == 0 and start_proper):
+            if not have_succ:
+                indptr, indices, row_exit = _ram_successors(kappa, eta, t, term, known)
+                have_succ = True
             trapped = _make_proper(policy, indptr, indices, row_exit, term, m)
         _ram_evaluate_dense(policy, kappa, eta, t, reward, term, term_value, gamma, known,
                             r_max, trapped, V)

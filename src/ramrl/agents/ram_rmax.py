@@ -158,18 +158,27 @@ def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
     _refresh_pair(counts, z, t_hat, known, c, a, M)
     if not was_known and not known[c, a]:
         return 0, 0            # still unknown: Q(., a) = r_max for every state of type c
+    # A pair that was known only gains support, so a proper policy stays proper; a pair
+    # that just became known can close a loop, so the policy must be checked (repaired).
+    # So must one whose last solve left trapped states (V = -inf there).
+    still_proper = was_known
+    if still_proper:
+        for s_ in range(V.shape[0]):
+            if V[s_] == -np.inf:
+                still_proper = False
+                break
     return _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamma,
-                   planner, tol, max_iter, tie_tol, Q, V, policy)
+                   planner, tol, max_iter, tie_tol, Q, V, policy, still_proper)
 
 
 @numba.njit(cache=True)
 def _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamma,
-            planner, tol, max_iter, tie_tol, Q, V, policy):
+            planner, tol, max_iter, tie_tol, Q, V, policy, still_proper):
     """Lines 11-17, solved exactly (policy iteration) or to ``tol`` (value iteration)."""
     if planner == 0:
         iters, ok, _ = _ram_policy_iteration_dense(
             policy, kappa, eta_safe, t_hat, reward, term, term_value, gamma, known, r_max,
-            tie_tol, max_iter, Q, V)
+            tie_tol, max_iter, Q, V, still_proper)
     else:
         iters, delta = _ram_value_iteration(V, kappa, eta_safe, t_hat, reward, term,
                                             term_value, gamma, known, r_max, tol, max_iter,
