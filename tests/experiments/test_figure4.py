@@ -80,4 +80,5 @@ def test_summary_counts_elbows():
     s = summarize(pd.DataFrame(rows), v_star=1.0, optimal_steps=453.0)
     a = s["agents"]["x"]
     assert a["elbow_per_experiment"] == {0: 2, 1: None}
-    assert a["experiments_without_elbow"] == 1 and a["elbow_median"] is None
+    assert a["experiments_without_elbow"] == 1 and a["elbow_median"] is None   # (2, never)
+    assert a["elbow_min"] == 2 and a["elbow_max"] is None

@@ -106,7 +106,9 @@ def summarize(episodes: pd.DataFrame, v_star: float, optimal_steps: float,
         summary["agents"][str(agent)] = {
             "experiments": int(wide.shape[0]), "runs": int(wide.shape[1]),
             "elbow_per_experiment": elbows,
-            "elbow_median": float(np.median(found)) if len(found) == len(elbows) else None,
+            # "never" counts as later than any run, so the median exists while at least
+            # half of the experiments have an elbow.
+            "elbow_median": _median_with_never(list(elbows.values())),
             "elbow_min": min(found) if found else None,
             "elbow_max": max(found) if len(found) == len(elbows) else None,
             "experiments_without_elbow": sum(v is None for v in elbows.values()),
@@ -123,11 +125,21 @@ def summarize(episodes: pd.DataFrame, v_star: float, optimal_steps: float,
     return summary
 
 
+def _median_with_never(values: list[int | None]) -> float | None:
+    ranked = sorted(np.inf if v is None else v for v in values)
+    if not ranked:
+        return None
+    mid = float(np.median(ranked))
+    return None if not np.isfinite(mid) else mid
+
+
 def _fmt(x: Any) -> str:
     if x is None:
         return "never"
     if isinstance(x, float):
-        return f"{x:.3f}" if not x.is_integer() or abs(x) < 10 else f"{x:.0f}"
+        if abs(x) >= 10:
+            return f"{x:.0f}" if x.is_integer() else f"{x:.1f}"
+        return f"{x:.3f}"
     return str(x)
 
 
