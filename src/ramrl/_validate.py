@@ -195,3 +195,23 @@ def real(name: str, value: object, low: float | None = None, high: float | None 
     if high is not None and out > high:
         raise ValidationError(f"{name} must be in [{low}, {high}], got {out}")
     return out
+
+
+def reset_state(options: dict | None, default: int, terminal: np.ndarray) -> int:
+    """The start state of ``env.reset(options=...)``: ``options["state"]`` or ``default``.
+
+    Shared by ramrl's environments. Raises :class:`InvalidActionError` for a bad state
+    index and :class:`ValidationError` for unknown options or a terminal start state.
+    """
+    if not options:
+        return int(default)
+    unknown = sorted(set(options) - {"state"})
+    if unknown:
+        raise ValidationError(f"unknown reset option(s) {unknown}; expected 'state'")
+    if "state" not in options:
+        return int(default)
+    state = index("options['state']", options["state"], int(terminal.shape[0]))
+    if terminal[state]:
+        raise ValidationError(f"options['state'] = {state} is terminal; expected a "
+                              f"non-terminal state")
+    return state

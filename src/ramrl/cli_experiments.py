@@ -65,9 +65,9 @@ def figure4(out: str, experiments: int, runs: int | None, workers: int | None, b
                                backend=backend, address=address, fresh=fresh, extend=extend,
                                progress=not no_progress, root_seed=root_seed)
     if as_json:
-        from ramrl.experiments.figure4 import _jsonable
+        from ramrl._json import jsonable
 
-        click.echo(json.dumps(_jsonable(result["summary"]), indent=1))
+        click.echo(json.dumps(jsonable(result["summary"]), indent=1))
     else:
         click.echo(summary_markdown(result["summary"]))
         click.echo("Files: " + ", ".join(result["files"]))

@@ -13,10 +13,10 @@ import functools
 import json
 import math
 import time
-from typing import Any
 
 import click
 
+from ramrl._json import jsonable
 from ramrl.errors import RamrlError
 
 __all__ = ["bounds", "lower_bounds", "sample_complexity"]
@@ -30,18 +30,6 @@ def _clean_errors(fn):
         except RamrlError as exc:
             raise click.ClickException(str(exc)) from None
     return wrapper
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if hasattr(obj, "item"):
-        return _jsonable(obj.item())
-    return obj
 
 
 def _fmt(x: float) -> str:
@@ -130,7 +118,7 @@ def bounds(states, actions, types, outcomes, epsilon, delta, gamma, r_max, env_i
     out["locks"] = locks
     out["source_of_sizes"] = source
     if as_json:
-        click.echo(json.dumps(_jsonable(out), indent=2, allow_nan=False))
+        click.echo(json.dumps(jsonable(out), indent=2, allow_nan=False))
         return
     ram, flat = out["ram_rmax"], out["rmax"]
     click.echo(f"Theorem 1 for n = {n}, m = {m}, k = {k}, l = {l} ({source}); eps = "
@@ -297,7 +285,7 @@ def sample_complexity(env_id, agent, M, episodes, max_steps, epsilon, delta, gam
                                    episodes=episodes, max_steps=max_steps, seed=seed,
                                    r_max=max(kn.r_max, 1e-12))
     if as_json:
-        click.echo(json.dumps(_jsonable(rep), indent=2, allow_nan=False))
+        click.echo(json.dumps(jsonable(rep), indent=2, allow_nan=False))
         return
     meas = rep["measured"]
     side = "ram_rmax" if agent == "ram-rmax" else "rmax"

@@ -180,6 +180,24 @@ def _best5(s, V, c, eta, r_eff, gt):
     return best
 
 
+@numba.njit(cache=True, inline="always")
+def _state_best(s, V, c, eta, r_eff, gt, vals):
+    """max_a Q(s, a) of state s (type c) from V; ``vals`` is (l,) scratch space."""
+    l = eta.shape[1]
+    if l == 5:
+        return _best5(s, V, c, eta, r_eff, gt)
+    for o in range(l):
+        vals[o] = V[eta[s, o]]
+    best = -np.inf
+    for a in range(r_eff.shape[1]):
+        q = r_eff[c, a]
+        for o in range(l):
+            q += gt[c, a, o] * vals[o]
+        if q > best:
+            best = q
+    return best
+
+
 @numba.njit(cache=True)
 def _ram_sweep(V, out, kappa, eta, r_eff, gt):
     """out[s] <- max_a Q(s, a) for s = 0..n-1 in order; returns max_s |out[s] - V[s]|.
@@ -188,23 +206,10 @@ def _ram_sweep(V, out, kappa, eta, r_eff, gt):
     array (Jacobi). V must be finite (a 0 * inf term would give NaN).
     """
     n, l = eta.shape
-    m = r_eff.shape[1]
     vals = np.empty(l)
     delta = 0.0
     for s in range(n):
-        c = kappa[s]
-        if l == 5:
-            best = _best5(s, V, c, eta, r_eff, gt)
-        else:
-            for o in range(l):
-                vals[o] = V[eta[s, o]]
-            best = -np.inf
-            for a in range(m):
-                q = r_eff[c, a]
-                for o in range(l):
-                    q += gt[c, a, o] * vals[o]
-                if q > best:
-                    best = q
+        best = _state_best(s, V, kappa[s], eta, r_eff, gt, vals)
         d = abs(best - V[s])
         if d > delta or d != d:
             delta = d
@@ -218,7 +223,6 @@ def _ram_sweep_parallel(V, out, kappa, eta, r_eff, gt, nblocks):
     (``out`` must not be ``V``). Deterministic: each out[s] depends on V only, whatever the
     number of threads. Returns max |change|."""
     n, l = eta.shape
-    m = r_eff.shape[1]
     nblocks = max(1, min(n, nblocks))
     size = (n + nblocks - 1) // nblocks
     deltas = np.zeros(nblocks)
@@ -226,19 +230,7 @@ def _ram_sweep_parallel(V, out, kappa, eta, r_eff, gt, nblocks):
         vals = np.empty(l)
         d_block = 0.0
         for s in range(b * size, min(n, (b + 1) * size)):
-            c = kappa[s]
-            if l == 5:
-                best = _best5(s, V, c, eta, r_eff, gt)
-            else:
-                for o in range(l):
-                    vals[o] = V[eta[s, o]]
-                best = -np.inf
-                for a in range(m):
-                    q = r_eff[c, a]
-                    for o in range(l):
-                        q += gt[c, a, o] * vals[o]
-                    if q > best:
-                        best = q
+            best = _state_best(s, V, kappa[s], eta, r_eff, gt, vals)
             d = abs(best - V[s])
             if d > d_block or d != d:
                 d_block = d

@@ -246,16 +246,7 @@ class CombinationLockEnv(gym.Env[int, int]):
             ValidationError: an unknown option, or a terminal start state.
         """
         super().reset(seed=seed)
-        state = self.start_state
-        if options:
-            unknown = sorted(set(options) - {"state"})
-            if unknown:
-                raise ValidationError(f"unknown reset option(s) {unknown}; expected 'state'")
-            if "state" in options:
-                state = v.index("options['state']", options["state"], self.n)
-                if self._terminal[state]:
-                    raise ValidationError(f"options['state'] = {state} is the goal; expected "
-                                          f"a non-terminal state")
+        state = v.reset_state(options, self.start_state, self._terminal)
         self.state = state
         return int(state), {}
 

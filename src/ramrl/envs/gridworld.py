@@ -576,16 +576,7 @@ class GridWorldEnv(gym.Env[int, int]):
             ValidationError: an unknown option.
         """
         super().reset(seed=seed)
-        state = self.start_state
-        if options:
-            unknown = sorted(set(options) - {"state"})
-            if unknown:
-                raise ValidationError(f"unknown reset option(s) {unknown}; expected 'state'")
-            if "state" in options:
-                state = v.index("options['state']", options["state"], self.ram.n_states)
-                if self._terminal_states[state]:
-                    raise ValidationError(f"options['state'] = {state} is terminal; expected "
-                                          f"a non-terminal state")
+        state = v.reset_state(options, self.start_state, self._terminal_states)
         self.state = state
         return int(state), {}
 

@@ -15,7 +15,6 @@ noise-free ``policy_value`` column, not from the noisy cumulative reward.
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -23,6 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ramrl._json import jsonable
 from ramrl.experiments.config import AgentConfig, EnvConfig, SweepConfig
 
 __all__ = ["PAPER", "elbow", "figure4_config", "reproduce_figure4", "summarize"]
@@ -203,7 +203,7 @@ def write_outputs(out_dir: str | Path) -> dict[str, Any]:
     episodes = load_episodes(out)
     opt = _optimum()
     summary = summarize(episodes, opt["v_star"], opt["steps"], opt["pit_probability"])
-    atomic_write_json(out / "summary.json", _jsonable(summary))
+    atomic_write_json(out / "summary.json", jsonable(summary))
     atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
     paths = plot_learning_curves(episodes, out, v_star=opt["v_star"], max_runs=500,
                                  stem="figure4")
@@ -212,17 +212,5 @@ def write_outputs(out_dir: str | Path) -> dict[str, Any]:
     return {"summary": summary, "files": [str(p) for p in paths]}
 
 
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, np.generic):
-        return obj.item()
-    return obj
-
-
 if __name__ == "__main__":  # pragma: no cover
-    print(json.dumps(_jsonable(reproduce_figure4("results/figure4")["summary"]), indent=1))
+    print(json.dumps(jsonable(reproduce_figure4("results/figure4")["summary"]), indent=1))
