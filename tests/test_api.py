@@ -70,5 +70,10 @@ def test_readme_opens_with_the_two_commands():
     lines = [x for x in README.read_text(encoding="utf-8").splitlines() if x.strip()]
     commands = [x for x in lines if x.startswith("python3.11 -m venv")]
     assert len(commands) >= 2
-    assert "pip install -e ." in commands[0] and "ramrl" in commands[0]
-    assert "'.[test]'" in commands[1] and commands[1].endswith("pytest")
+    assert "pip install -e ." in commands[0] and "ramrl reproduce figure4" in commands[0]
+    install = re.search(r"pip install -e ('\.\[[a-z,]+\]')", commands[1])
+    assert install and "test" in install.group(1) and commands[1].endswith("pytest")
+    # CI installs exactly what the README's test command installs, then runs pytest.
+    ci = (README.parent / ".ci" / "run").read_text(encoding="utf-8")
+    assert f"install --quiet -e {install.group(1)}" in ci
+    assert '"$VENV/bin/pytest"' in ci
