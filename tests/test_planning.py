@@ -397,3 +397,53 @@ def test_planner_validation(call, message):
                     reward=[[-1.0], [0.0]], terminal=[False, True])
     with pytest.raises(ValidationError, match=message):
         call(ram)
+
+
+def _drift_chain(n: int = 40) -> ramrl.RAM:
+    """A chain whose action 0 drifts back (p = 0.9) and action 1 steps forward surely.
+
+    Action 0 is proper (it reaches the goal eventually) but its expected horizon is ~9^n:
+    its linear system is singular to working precision.
+    """
+    kappa = np.zeros(n, dtype=int)
+    kappa[-1] = 1
+    eta = np.empty((n, 2), dtype=int)
+    eta[:, 0] = np.maximum(np.arange(n) - 1, 0)     # back (stay at 0)
+    eta[:, 1] = np.minimum(np.arange(n) + 1, n - 1)  # forward
+    t = np.array([[[0.9, 0.1], [0.0, 1.0]], [[1.0, 0.0], [1.0, 0.0]]])
+    reward = np.array([[-1.0, -1.0], [0.0, 0.0]])
+    return ramrl.RAM(kappa, t, eta, reward, [False, True])
+
+
+def test_astronomical_horizon_is_never_returned_as_a_value():
+    """Policy iteration started at the drifting policy must not return garbage values."""
+    ram = _drift_chain()
+    n = ram.n_states
+    exact = -(n - 1 - np.arange(n - 1)).astype(float)       # always step forward
+    res = ramrl.policy_iteration(ram, policy0=np.zeros(n, dtype=int))
+    if res.converged:
+        np.testing.assert_allclose(res.V[:-1], exact, atol=1e-6)
+
+
+def test_dense_solver_falls_back_to_value_iteration():
+    from ramrl.planning import TIE_TOL, _ram_arrays, _ram_solve_dense
+
+    ram = _drift_chain()
+    n, m = ram.n_states, ram.n_actions
+    arr = _ram_arrays(ram, None, None, None)
+    policy = np.zeros(n, dtype=np.int64)
+    Q, V = np.zeros((n, m)), np.zeros(n)
+    _, ok = _ram_solve_dense(policy, arr.kappa, arr.eta, arr.t, arr.reward, arr.term,
+                             arr.term_value, 1.0, arr.known, 0.0, TIE_TOL, Q, V, True,
+                             1e-10, 1_000_000)
+    assert ok
+    np.testing.assert_allclose(V[:-1], -(n - 1 - np.arange(n - 1)), atol=1e-6)
+    assert (policy[:-1] == 1).all()
+
+
+def test_solve_recovers_from_an_astronomical_horizon():
+    ram = _drift_chain()
+    n = ram.n_states
+    res = ramrl.solve(ram, policy0=np.zeros(n, dtype=int))
+    assert res.converged
+    np.testing.assert_allclose(res.V[:-1], -(n - 1 - np.arange(n - 1)), atol=1e-6)

@@ -18,11 +18,14 @@ import numpy as np
 __all__ = ["solve_mmatrix"]
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def solve_mmatrix(A, b):
     """Solve A x = b in place for a nonsingular M-matrix A (n, n); returns x (in b).
 
-    A is overwritten. Elimination skips the zeros below each pivot and only updates the
+    A is overwritten. A (numerically) singular A gives non-finite entries instead of
+    raising: callers check the result (a proper policy can still have an astronomically
+    long horizon, e.g. a random walk against a drift, and then A is singular to working
+    precision). Elimination skips the zeros below each pivot and only updates the
     columns up to the pivot row's last nonzero (tracking fill-in), so banded matrices cost
     O(n b^2).
     """

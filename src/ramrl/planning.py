@@ -507,6 +507,12 @@ def _ram_policy_iteration_dense(policy, kappa, eta, t, reward, term, term_value,
     ``start_proper=True`` asserts that the given policy is already proper for this model
     (e.g. it was proper before and the model only gained transitions), which skips the
     first properness repair; later policies are repaired whenever they change.
+
+    Not converged (``False``) also when an evaluation is numerically meaningless: a value
+    that is not finite or exceeds the largest reward-free return max(r_max, terminal
+    values) (possible for a proper policy whose horizon is astronomically long, which
+    makes the linear system singular to working precision). Callers then fall back to
+    value iteration (see :func:`_ram_solve_dense`).
     """
     n = kappa.shape[0]
     m = t.shape[1]
@@ -515,6 +521,13 @@ def _ram_policy_iteration_dense(policy, kappa, eta, t, reward, term, term_value,
     indptr = np.zeros(1, np.int64)
     indices = np.zeros(1, np.int64)
     row_exit = np.zeros(1, np.bool_)
+    top = r_max if not known.all() else -np.inf
+    for s in range(n):
+        if term[s] and term_value[s] > top:
+            top = term_value[s]
+    if top == -np.inf:
+        top = np.inf
+    slack = 1e-9 * max(1.0, abs(top))
     for it in range(max_iter):
         if gamma == 1.0 and not (it == 0 and start_proper):
             if not have_succ:
@@ -523,10 +536,53 @@ def _ram_policy_iteration_dense(policy, kappa, eta, t, reward, term, term_value,
             trapped = _make_proper(policy, indptr, indices, row_exit, term, m)
         _ram_evaluate_dense(policy, kappa, eta, t, reward, term, term_value, gamma, known,
                             r_max, trapped, V)
+        if gamma == 1.0:
+            for s in range(n):
+                if not trapped[s] and not (V[s] <= top + slack):   # also catches NaN
+                    return it + 1, False, trapped
         _ram_backup(V, kappa, eta, t, reward, term, term_value, gamma, known, r_max, Q)
         if not _improve(Q, policy, term, trapped, tie_tol):
             return it + 1, True, trapped
     return max_iter, False, trapped
+
+
+@numba.njit(cache=True)
+def _ram_solve_dense(policy, kappa, eta, t, reward, term, term_value, gamma, known, r_max,
+                     tie_tol, Q, V, start_proper, tol, max_sweeps):
+    """Exact solve with a safety net: policy iteration (at most 50 evaluations); if it
+    fails numerically, Gauss-Seidel value iteration from the current V to ``tol``, then
+    policy iteration once more from that greedy policy. Returns (work, converged), work
+    counting evaluations plus sweeps."""
+    iters, ok, trapped = _ram_policy_iteration_dense(
+        policy, kappa, eta, t, reward, term, term_value, gamma, known, r_max, tie_tol, 50,
+        Q, V, start_proper)
+    if ok:
+        return iters, True
+    n = kappa.shape[0]
+    for s in range(n):          # restart from finite, bounded values
+        if not np.isfinite(V[s]) or V[s] > r_max:
+            V[s] = r_max
+        if term[s]:
+            V[s] = term_value[s]
+    sweeps, delta = _ram_value_iteration(V, kappa, eta, t, reward, term, term_value, gamma,
+                                         known, r_max, tol, max_sweeps, True)
+    _ram_backup(V, kappa, eta, t, reward, term, term_value, gamma, known, r_max, Q)
+    for s in range(n):
+        best = 0
+        for a in range(Q.shape[1]):
+            if Q[s, a] > Q[s, best]:
+                best = a
+        policy[s] = best
+    Q_vi = Q.copy()
+    V_vi = V.copy()
+    iters2, ok2, _ = _ram_policy_iteration_dense(
+        policy, kappa, eta, t, reward, term, term_value, gamma, known, r_max, tie_tol, 50,
+        Q, V, False)
+    if not ok2:                 # keep the value-iteration answer
+        Q[:] = Q_vi
+        V[:] = V_vi
+        return iters + sweeps + iters2, delta <= tol
+    return iters + sweeps + iters2, True
 
 
 # ---------------------------------------------------------------------------------------
@@ -1011,7 +1067,10 @@ def solve(model: RAM | MDP, *, gamma: float = 1.0, **kwargs) -> PlanResult:
     """Solve to optimality with the best exact method for the model.
 
     Policy iteration where it applies (gamma < 1, or gamma = 1 with negative known
-    rewards), value iteration otherwise. Keyword arguments are those of the two solvers;
+    rewards), value iteration otherwise, and also when policy iteration fails numerically
+    (a proper policy on the way may have a horizon too long for floating point; policy
+    iteration is then retried from value iteration's greedy policy). Keyword arguments
+    are those of the two solvers;
     each gets the ones it takes (``t``, ``known``, ``r_max``, ``max_iter``, ``on_failure``
     go to both). A ``q0`` without ``policy0`` warm-starts policy iteration from
     ``greedy(q0)``.
@@ -1033,7 +1092,18 @@ def solve(model: RAM | MDP, *, gamma: float = 1.0, **kwargs) -> PlanResult:
         if kwargs.get("q0") is not None and kwargs.get("policy0") is None:
             pi_kwargs["policy0"] = greedy(v.float_array(
                 "q0", kwargs["q0"], (model.n_states, model.n_actions)))
-        return policy_iteration(model, gamma=gamma, **pi_kwargs)
+        pi_kwargs["on_failure"] = "flag"
+        result = policy_iteration(model, gamma=gamma, **pi_kwargs)
+        if result.converged:
+            return result
+        vi = value_iteration(model, gamma=gamma,
+                             **{k: x for k, x in kwargs.items() if k not in _PI_ONLY})
+        retry = policy_iteration(model, gamma=gamma, **{**pi_kwargs, "policy0": vi.policy})
+        if retry.converged:
+            return retry
+        if not vi.converged and kwargs.get("on_failure") == "raise":
+            raise ConvergenceError("neither policy nor value iteration converged", vi)
+        return vi
     return value_iteration(model, gamma=gamma,
                            **{k: x for k, x in kwargs.items() if k not in _PI_ONLY})
 

@@ -52,7 +52,7 @@ from ramrl.planning import (
     DENSE_MAX,
     TIE_TOL,
     _ram_backup,
-    _ram_policy_iteration_dense,
+    _ram_solve_dense,
     _ram_value_iteration,
     policy_iteration,
 )
@@ -176,9 +176,9 @@ def _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamm
             planner, tol, max_iter, tie_tol, Q, V, policy, still_proper):
     """Lines 11-17, solved exactly (policy iteration) or to ``tol`` (value iteration)."""
     if planner == 0:
-        iters, ok, _ = _ram_policy_iteration_dense(
-            policy, kappa, eta_safe, t_hat, reward, term, term_value, gamma, known, r_max,
-            tie_tol, max_iter, Q, V, still_proper)
+        iters, ok = _ram_solve_dense(policy, kappa, eta_safe, t_hat, reward, term,
+                                     term_value, gamma, known, r_max, tie_tol, Q, V,
+                                     still_proper, tol, max_iter)
     else:
         iters, delta = _ram_value_iteration(V, kappa, eta_safe, t_hat, reward, term,
                                             term_value, gamma, known, r_max, tol, max_iter,

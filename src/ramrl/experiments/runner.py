@@ -29,6 +29,7 @@ import numba
 import numpy as np
 
 import ramrl.envs  # noqa: F401  (registers the ramrl/... Gymnasium ids in workers)
+from ramrl._linalg import solve_mmatrix
 from ramrl.agents import QLearning, RAMRmax, Rmax
 from ramrl.agents.q_learning import q_act, q_update
 from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step
@@ -121,7 +122,16 @@ def _policy_value_dense(W, start, kappa, eta_safe, t, reward, term, term_value, 
         if term[s]:
             A[s, :] = 0.0
         A[s, s] += 1.0
-    V = np.linalg.solve(A, b)
+    # A proper policy (or gamma < 1) makes A a nonsingular M-matrix; a horizon too long for
+    # floating point shows up as a non-finite or impossible (above every reward) value.
+    V = solve_mmatrix(A, b)
+    top = -np.inf
+    for s in range(n):
+        if term[s] and term_value[s] > top:
+            top = term_value[s]
+    if not np.isfinite(V[start]) or (gamma == 1.0 and top > -np.inf
+                                     and V[start] > top + 1e-9 * max(1.0, abs(top))):
+        return np.nan
     return V[start]
 
 
@@ -131,7 +141,8 @@ def policy_value(ram: RAM, Q: np.ndarray, start: int, gamma: float = 1.0) -> flo
     The policy is what a ramrl agent executes with epsilon = 0: argmax of ``Q`` with ties
     (:func:`ramrl.ties`) broken uniformly at random, i.e. the stochastic policy that spreads
     each state's probability evenly over its tied actions. Returns NaN when, at gamma = 1,
-    that policy may never terminate from ``start``.
+    that policy may never terminate from ``start``, or when its expected horizon is too long
+    to evaluate in floating point (the linear system is then singular to working precision).
     """
     from ramrl.planning import _ram_arrays, ties
 
