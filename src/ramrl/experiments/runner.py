@@ -9,7 +9,8 @@ and ramrl's own learners, the same loop also exists compiled (numba): it draws t
 environment's outcomes from the environment's own ``np_random`` exactly as ``env.step``
 does (one uniform number, inverse CDF of t(kappa(s), a, .)) and updates the agent's own
 arrays with the agent's own kernels, so it produces *exactly* the trajectories of the
-Gymnasium path for the same seeds (a test checks this), only about a hundred times faster.
+Gymnasium path for the same seeds (a test checks this), only faster: ~130x for Q-learning,
+2-3x for RAM-Rmax and Rmax, whose per-step replanning dominates (docs/performance.md).
 
 Columns of the returned rows (the schema of ``episodes.parquet``): ``episode`` (0-based),
 ``return``, ``steps``, ``outcome`` (``goal`` / ``pit`` / ``terminal`` / ``truncated``),
