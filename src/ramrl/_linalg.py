@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["solve_mmatrix"]
+__all__ = ["solve_mmatrix", "solve_mmatrix_profile"]
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -25,8 +25,8 @@ def solve_mmatrix(A, b):
     A is overwritten. A (numerically) singular A gives non-finite entries instead of
     raising: callers check the result (a proper policy can still have an astronomically
     long horizon, e.g. a random walk against a drift, and then A is singular to working
-    precision). Elimination skips the zeros below each pivot and only updates the
-    columns up to the pivot row's last nonzero (tracking fill-in), so banded matrices cost
+    precision). Elimination skips the zeros below each pivot and only updates the columns
+    up to the pivot row's last nonzero (tracking fill-in), so banded matrices cost
     O(n b^2).
     """
     n = A.shape[0]
@@ -46,6 +46,15 @@ def solve_mmatrix(A, b):
                 r = i
                 break
         lo[j] = r
+    return solve_mmatrix_profile(A, b, hi, lo)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def solve_mmatrix_profile(A, b, hi, lo):
+    """:func:`solve_mmatrix` given the nonzero profile, for callers that built A and know
+    it: ``hi[i]`` >= the last nonzero column of row i (>= i), ``lo[j]`` >= the last nonzero
+    row of column j (>= j). Both are updated in place with the fill-in."""
+    n = A.shape[0]
     for k in range(n):
         pivot = A[k, k]
         hk = hi[k]

@@ -50,7 +50,7 @@ import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from ramrl import _validate as v
-from ramrl._linalg import solve_mmatrix
+from ramrl._linalg import solve_mmatrix_profile
 from ramrl.errors import ConvergenceError, ProbabilityError, ValidationError
 from ramrl.mdp import MDP
 from ramrl.ram import RAM
@@ -462,6 +462,8 @@ def _ram_evaluate_dense(policy, kappa, eta, t, reward, term, term_value, gamma, 
     n, l = eta.shape
     A = np.zeros((n, n))
     b = np.zeros(n)
+    hi = np.arange(n)
+    lo = np.arange(n)
     for s in range(n):
         A[s, s] = 1.0
         c = kappa[s]
@@ -477,8 +479,13 @@ def _ram_evaluate_dense(policy, kappa, eta, t, reward, term, term_value, gamma, 
             for o in range(l):
                 p = t[c, a, o]
                 if p > 0.0:
-                    A[s, eta[s, o]] -= gamma * p
-    V[:] = solve_mmatrix(A, b)
+                    j = eta[s, o]
+                    A[s, j] -= gamma * p
+                    if j > hi[s]:
+                        hi[s] = j
+                    if s > lo[j]:
+                        lo[j] = s
+    V[:] = solve_mmatrix_profile(A, b, hi, lo)
     for s in range(n):
         if trapped[s]:
             V[s] = -np.inf
