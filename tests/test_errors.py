@@ -17,6 +17,7 @@ TREE = {
     "ResultsError": ("RamrlError", Exception),
     "ConvergenceError": ("RamrlError", RuntimeError),
     "StateError": ("RamrlError", RuntimeError),
+    "CheckFailure": ("RamrlError", AssertionError),
 }
 
 

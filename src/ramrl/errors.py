@@ -18,7 +18,9 @@
     │                                   different config than the one asked for
     ├── ConvergenceError (RuntimeError) a planner did not converge, or a policy never terminates
     │                                   (gamma = 1); the partial result is attached
-    └── StateError (RuntimeError)       a call in the wrong order, e.g. ``step`` before ``reset``
+    ├── StateError (RuntimeError)       a call in the wrong order, e.g. ``step`` before ``reset``
+    └── CheckFailure (AssertionError)   an environment or agent broke the contract checked by
+                                        :func:`ramrl.testing.check_env` / ``check_agent``
 
 Validation errors subclass :class:`ValueError` so that code written against numpy and
 Gymnasium conventions (``except ValueError``) keeps working.
@@ -39,6 +41,7 @@ __all__ = [
     "ResultsError",
     "ShapeError",
     "StateError",
+    "CheckFailure",
     "ValidationError",
 ]
 
@@ -109,3 +112,11 @@ class ConvergenceError(RamrlError, RuntimeError):
 
 class StateError(RamrlError, RuntimeError):
     """A method was called in the wrong order (e.g. ``step`` before ``reset``)."""
+
+
+class CheckFailure(RamrlError, AssertionError):
+    """An environment (or agent) broke the ramrl contract; the message says how.
+
+    Raised by :func:`ramrl.testing.check_env` and :func:`ramrl.testing.check_agent`; an
+    :class:`AssertionError` so that test runners report it as a failed check.
+    """

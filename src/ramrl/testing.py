@@ -25,7 +25,7 @@ from gymnasium.utils.env_checker import check_env as gym_check_env
 from gymnasium.utils.env_checker import data_equivalence
 
 from ramrl.envs.wrappers import get_ram
-from ramrl.errors import RamrlError
+from ramrl.errors import CheckFailure, RamrlError
 from ramrl.mdp import MDP
 from ramrl.ram import RAM, to_mdp
 
@@ -39,10 +39,6 @@ _CHECKER_NOTES = (
     "is different from the unwrapped version",
     "Not able to test alternative render modes due to the environment not having a spec",
 )
-
-
-class CheckFailure(RamrlError, AssertionError):
-    """An environment (or agent) broke the ramrl contract; the message says how."""
 
 
 def check_env(env: gym.Env, *, seed: int = 0, n_steps: int = 10_000, alpha: float = 1e-3,
