@@ -81,14 +81,6 @@ class Rmax(RAMRmax):
         return cls(ram.n_states, ram.n_actions, ram.reward[ram.kappa], ram.terminal_states,
                    **kwargs)
 
-    def _setup(self) -> None:
-        super()._setup()
-        self.n_states, self.n_actions = self.structure_.n_states, self.structure_.n_actions
-
-    def act(self, obs: int) -> int:
-        """Rmax's greedy action (RAM-Rmax's line 7)."""
-        return super().act(obs)
-
     def observe(self, obs: int, action: int, reward: float, next_obs: int,
                 terminated: bool, truncated: bool, info: dict | None = None) -> None:
         """Record s' in the slots of s (learning eta), then RAM-Rmax's count and replan."""

@@ -4,7 +4,7 @@ This is the inner loop of every experiment: one *unit* = one (agent, experiment)
 :func:`run_episodes` drives any agent of :mod:`ramrl.agents` on any Gymnasium environment
 with the loop of :mod:`ramrl.agents.base` and returns one row per episode.
 
-For ramrl's own RAM environments (those with a ``compiled_model()``, e.g. the grid worlds)
+For ramrl's own RAM environments (those :func:`compiled_model` knows: the grid worlds)
 and ramrl's own learners, the same loop also exists compiled (numba): it draws the
 environment's outcomes from the environment's own ``np_random`` exactly as ``env.step``
 does (one uniform number, inverse CDF of t(kappa(s), a, .)) and updates the agent's own
