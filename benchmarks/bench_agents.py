@@ -67,7 +67,7 @@ import ramrl
 import ramrl.envs  # noqa: F401  (registers ramrl/...)
 import ramrl.errors
 from ramrl.experiments.runner import make_agent, policy_value, run_episodes
-from ramrl.planning import DENSE_MAX
+from ramrl.planning.solvers import DENSE_MAX
 
 RMAX_PARAMS = {"r_max": 1.0, "M": 5, "gamma": 1.0}
 Q_PARAMS = {"alpha": 0.1, "epsilon": 0.0, "gamma": 1.0, "q0": 0.0}

@@ -10,9 +10,11 @@ Sweeps: on a sqrt(n) x sqrt(n) grid with random thin walls (k = 16 wall-pattern 
 m = 4 actions, l = 5 outcomes, the paper's grid dynamics), the seconds per full Jacobi
 Bellman sweep V -> max_a Q of
 
-* ``ram-parallel``: the compiled RAM kernel ``planning._ram_sweep_parallel`` (all cores),
-* ``ram-serial``: the compiled single-thread kernel ``planning._ram_sweep``,
-* ``flat``: ramrl's flat path (``planning._flat_backup`` + max) on ``to_mdp(ram)``,
+* ``ram-parallel``: the compiled RAM kernel ``ramrl.planning.kernels.ram_sweep_parallel``
+  (all cores),
+* ``ram-serial``: the compiled single-thread kernel
+  ``ramrl.planning.kernels.ram_sweep``,
+* ``flat``: ramrl's flat path (``ramrl.planning._inputs._flat_backup`` + max) on ``to_mdp(ram)``,
 * ``scipy-csr``: a plain ``(R + gamma * (P @ V).reshape(n, m)).max(1)`` on the same CSR,
 * ``mdptoolbox``: mdptoolbox-hiive's ``_bellmanOperator`` (``skip_check=True``).
 
@@ -37,7 +39,7 @@ import numba
 import numpy as np
 
 import ramrl
-from ramrl import planning
+from ramrl.planning import _inputs, kernels
 
 WALL_BITS = (1, 2, 4, 8)                       # N, E, S, W
 MOVES = ((-1, 0), (0, 1), (1, 0), (0, -1))
@@ -136,26 +138,26 @@ def sweep_benchmark(n: int, repeats: int, bandwidth: float, gamma: float,
     side = int(round(math.sqrt(n)))
     ram = grid_from_walls(*random_walls(side, side, 0.25, rng))
     n = ram.n_states
-    arr = planning._ram_arrays(ram, None, None, None)
-    r_eff, gt = planning._fold(arr.kappa, arr.t, arr.reward, arr.term, arr.known, arr.r_max,
+    arr = _inputs._ram_arrays(ram, None, None, None)
+    r_eff, gt = kernels.fold_known(arr.kappa, arr.t, arr.reward, arr.term, arr.known, arr.r_max,
                                gamma)
     V = rng.normal(size=n)
     out = np.empty(n)
     nblocks = 8 * numba.get_num_threads()
     rows: dict[str, float] = {}
     rows["ram-parallel"] = median_time(
-        lambda: planning._ram_sweep_parallel(V, out, arr.kappa, arr.eta, r_eff, gt, nblocks),
+        lambda: kernels.ram_sweep_parallel(V, out, arr.kappa, arr.eta, r_eff, gt, nblocks),
         repeats)
     ref = out.copy()
     rows["ram-serial"] = median_time(
-        lambda: planning._ram_sweep(V, out, arr.kappa, arr.eta, r_eff, gt), repeats)
+        lambda: kernels.ram_sweep(V, out, arr.kappa, arr.eta, r_eff, gt), repeats)
     np.testing.assert_array_equal(out, ref)
     mdp = ramrl.to_mdp(ram)
     known = np.ones((n, 4), dtype=bool)
-    flat_out = planning._flat_backup(mdp, V, gamma, known, 0.0).max(axis=1)
+    flat_out = _inputs._flat_backup(mdp, V, gamma, known, 0.0).max(axis=1)
     np.testing.assert_allclose(flat_out, ref, atol=1e-9)
     rows["flat"] = median_time(
-        lambda: planning._flat_backup(mdp, V, gamma, known, 0.0).max(axis=1), repeats)
+        lambda: _inputs._flat_backup(mdp, V, gamma, known, 0.0).max(axis=1), repeats)
     P, R = mdp.P, np.asarray(mdp.R)
     rows["scipy-csr"] = median_time(lambda: (R + gamma * (P @ V).reshape(n, 4)).max(axis=1),
                                     repeats)

@@ -16,6 +16,7 @@ from hypothesis import strategies as st
 import ramrl
 from ramrl import planning
 from ramrl.errors import ConvergenceError, ShapeError, ValidationError
+from ramrl.planning import solvers
 
 SEEDS = st.integers(0, 2**32 - 1)
 FAST = settings(max_examples=50, deadline=None)
@@ -357,8 +358,8 @@ def test_policy_iteration_gamma_one_needs_negative_rewards():
 def test_parallel_jacobi_and_sparse_policy_iteration(monkeypatch, make_ram):
     ram = make_ram(11, n_max=40, goal_outcome=True, negative=True)
     exact = ramrl.policy_iteration(ram, gamma=1.0)
-    monkeypatch.setattr(planning, "PARALLEL_MIN", 1)
-    monkeypatch.setattr(planning, "DENSE_MAX", 1)
+    monkeypatch.setattr(solvers, "PARALLEL_MIN", 1)
+    monkeypatch.setattr(solvers, "DENSE_MAX", 1)
     par = ramrl.value_iteration(ram, gamma=0.9, tol=1e-13, method="jacobi")
     ser = ramrl.value_iteration(ram, gamma=0.9, tol=1e-13, method="gauss-seidel")
     np.testing.assert_allclose(par.V, ser.V, atol=1e-9)
@@ -426,14 +427,16 @@ def test_astronomical_horizon_is_never_returned_as_a_value():
 
 
 def test_dense_solver_falls_back_to_value_iteration():
-    from ramrl.planning import TIE_TOL, _ram_arrays, _ram_solve_dense
+    from ramrl.planning import TIE_TOL
+    from ramrl.planning._inputs import _ram_arrays
+    from ramrl.planning.kernels import ram_solve_dense
 
     ram = _drift_chain()
     n, m = ram.n_states, ram.n_actions
     arr = _ram_arrays(ram, None, None, None)
     policy = np.zeros(n, dtype=np.int64)
     Q, V = np.zeros((n, m)), np.zeros(n)
-    _, ok = _ram_solve_dense(policy, arr.kappa, arr.eta, arr.t, arr.reward, arr.term,
+    _, ok = ram_solve_dense(policy, arr.kappa, arr.eta, arr.t, arr.reward, arr.term,
                              arr.term_value, 1.0, arr.known, 0.0, TIE_TOL, Q, V, True,
                              1e-10, 1_000_000)
     assert ok

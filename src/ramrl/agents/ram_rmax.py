@@ -48,14 +48,8 @@ import numpy as np
 from ramrl import _validate as v
 from ramrl.agents.base import AgentBase
 from ramrl.errors import StateError, ValidationError
-from ramrl.planning import (
-    DENSE_MAX,
-    TIE_TOL,
-    _ram_backup,
-    _ram_solve_dense,
-    _ram_value_iteration,
-    policy_iteration,
-)
+from ramrl.planning.kernels import ram_backup, ram_solve_dense, ram_value_iteration
+from ramrl.planning.solvers import DENSE_MAX, TIE_TOL, policy_iteration
 from ramrl.ram import RAM
 
 __all__ = ["RAMRmax"]
@@ -176,15 +170,15 @@ def _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamm
             planner, tol, max_iter, tie_tol, Q, V, policy, still_proper):
     """Lines 11-17, solved exactly (policy iteration) or to ``tol`` (value iteration)."""
     if planner == 0:
-        iters, ok = _ram_solve_dense(policy, kappa, eta_safe, t_hat, reward, term,
+        iters, ok = ram_solve_dense(policy, kappa, eta_safe, t_hat, reward, term,
                                      term_value, gamma, known, r_max, tie_tol, Q, V,
                                      still_proper, tol, max_iter)
     else:
-        iters, delta = _ram_value_iteration(V, kappa, eta_safe, t_hat, reward, term,
+        iters, delta = ram_value_iteration(V, kappa, eta_safe, t_hat, reward, term,
                                             term_value, gamma, known, r_max, tol, max_iter,
                                             True)
         ok = delta <= tol
-        _ram_backup(V, kappa, eta_safe, t_hat, reward, term, term_value, gamma, known,
+        ram_backup(V, kappa, eta_safe, t_hat, reward, term, term_value, gamma, known,
                     r_max, Q)
     return (1 if ok else -4), iters
 

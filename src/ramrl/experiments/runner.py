@@ -35,7 +35,7 @@ from ramrl.agents import QLearning, RAMRmax, Rmax
 from ramrl.agents.q_learning import q_act, q_update
 from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step
 from ramrl.errors import ConfigError, ValidationError
-from ramrl.planning import DENSE_MAX, TIE_TOL
+from ramrl.planning.solvers import DENSE_MAX, TIE_TOL
 from ramrl.ram import RAM
 
 __all__ = ["AGENT_KINDS", "make_agent", "policy_value", "run_episodes"]
@@ -145,7 +145,8 @@ def policy_value(ram: RAM, Q: np.ndarray, start: int, gamma: float = 1.0) -> flo
     that policy may never terminate from ``start``, or when its expected horizon is too long
     to evaluate in floating point (the linear system is then singular to working precision).
     """
-    from ramrl.planning import _ram_arrays, ties
+    from ramrl.planning._inputs import _ram_arrays
+    from ramrl.planning.solvers import ties
 
     tied = ties(Q)
     W = tied / tied.sum(axis=1, keepdims=True)
