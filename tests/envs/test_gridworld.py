@@ -13,14 +13,14 @@ import scipy.stats
 import ramrl
 import ramrl.envs
 from ramrl.envs import GridWorldEnv, Layout, load_layout, model_from_spec, parse_layout
-from ramrl.envs.gridworld import (
+from ramrl.envs.gridworld import render_rgb
+from ramrl.envs.layout import (
     GOAL,
     PIT,
     STAY,
     TYPE_NAMES,
     WALL_BITS,
     layout_to_ram,
-    render_rgb,
     wall_pattern_t,
 )
 from ramrl.errors import InvalidActionError, LayoutError, StateError, ValidationError

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import ramrl
-from ramrl.envs.gridworld import GOAL, PIT
+from ramrl.envs.layout import GOAL, PIT
 
 
 @pytest.fixture(scope="module")

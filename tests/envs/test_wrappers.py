@@ -11,7 +11,7 @@ from gymnasium.envs.toy_text.frozen_lake import FrozenLakeEnv
 
 import ramrl
 from ramrl.envs import GridWorldEnv, RAMWrapper, get_ram
-from ramrl.envs.gridworld import OUTCOME_NAMES
+from ramrl.envs.layout import OUTCOME_NAMES
 from ramrl.errors import InvalidActionError, StateError, ValidationError
 from ramrl.testing import CheckFailure, check_env
 

@@ -21,7 +21,7 @@ from ramrl import _validate as v
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
 
-    from ramrl.envs.gridworld import Layout
+    from ramrl.envs.layout import Layout
 
 __all__ = ["draw_layout", "layout_figure", "save_layout_figure"]
 

@@ -1,4 +1,4 @@
-"""Contract checks that any ramrl-style environment (and, later, agent) can run.
+"""The environment contract as code: :func:`check_env` (exported by :mod:`ramrl.testing`).
 
 :func:`check_env` is Gymnasium's :func:`gymnasium.utils.env_checker.check_env` (with no
 warnings allowed) plus ramrl's own checks that an environment's RAM really is its model
@@ -29,7 +29,7 @@ from ramrl.errors import CheckFailure, RamrlError
 from ramrl.mdp import MDP
 from ramrl.ram import RAM, to_mdp
 
-__all__ = ["BAD_ACTIONS", "CheckFailure", "check_agent", "check_env"]
+__all__ = ["BAD_ACTIONS", "check_env"]
 
 #: Actions every env must reject (besides ``n``, the number of actions).
 BAD_ACTIONS: tuple[Any, ...] = (-1, 1.5, None, "a")
@@ -328,10 +328,3 @@ def _check_pickle(env: gym.Env, seed: int) -> None:
     if not data_equivalence(_rollout(env, actions[5:], None),
                             _rollout(clone, actions[5:], None), exact=True):
         raise _fail("after a pickle round-trip mid-episode the copy continued differently")
-
-
-# ---------------------------------------------------------------------------------------
-# check_agent(AgentClass): reserved for the lead (issue 2, item 7) -- add it below.
-# ---------------------------------------------------------------------------------------
-
-from ramrl._check_agent import check_agent  # noqa: E402  (it uses CheckFailure above)

@@ -15,8 +15,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from ramrl.errors import CheckFailure as CheckFailed
 from ramrl.errors import CheckpointError, ValidationError
-from ramrl.testing import CheckFailure as CheckFailed
 
 __all__ = ["check_agent"]
 
