@@ -9,7 +9,7 @@ import pytest
 from click.testing import CliRunner
 
 from ramrl.bounds import lock_bounds, theorem1, theorem1_explicit, theorem1_rough
-from ramrl.cli_locks import bounds as bounds_cmd
+from ramrl.cli.bounds import bounds as bounds_cmd
 from ramrl.errors import ValidationError
 
 

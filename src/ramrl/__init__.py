@@ -18,6 +18,7 @@ from ramrl import (
     envs,  # registers the ramrl/ Gymnasium ids
     errors,
 )
+from ramrl._version import __version__
 from ramrl.mdp import MDP
 from ramrl.planning import (
     TIE_TOL,
@@ -34,8 +35,6 @@ from ramrl.planning import (
     value_iteration,
 )
 from ramrl.ram import RAM, from_mdp, representation_size, size_formulas, to_mdp
-
-__version__ = "0.1.0"
 
 __all__ = [
     "MDP",

@@ -79,6 +79,16 @@ class SweepReport:
         """No unit failed and the sweep is complete."""
         return not self.failed and self.complete
 
+    def failure_message(self) -> str | None:
+        """The message a command ends with when units failed (``None`` if none did)."""
+        if not self.failed:
+            return None
+        lines = [f"{len(self.failed)} unit(s) failed (tracebacks in {self.out_dir}/units/*/"
+                 f"*.failed.json):"]
+        lines += [f"  {f.agent} experiment {f.experiment}: {f.error_type}: {f.message}"
+                  for f in self.failed]
+        return "\n".join(lines)
+
     def summary(self) -> str:
         """A short human-readable summary, with the first line of each failure."""
         lines = [f"{self.out_dir}: {len(self.done)} units run, {len(self.skipped)} already "

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from ramrl.experiments.figure4 import elbow, figure4_config, reproduce_figure4, summarize
 from ramrl.experiments.storage import load_episodes
+from ramrl.studies.figure4 import elbow, figure4_config, reproduce_figure4, summarize
 
 COLUMNS = ["agent", "experiment", "seed", "episode", "return", "steps", "outcome",
            "known_pairs", "pairs", "policy_value", "wall_time"]

@@ -13,14 +13,14 @@ from click.testing import CliRunner
 
 from ramrl.agents import RAMRmax, Rmax
 from ramrl.bounds import lock_bounds
-from ramrl.cli_locks import lower_bounds as lower_bounds_cmd
 from ramrl.envs.combination_lock import CombinationLockEnv, knowledge
 from ramrl.errors import ResultsError, ValidationError
-from ramrl.experiments import lower_bounds as lb
 from ramrl.experiments.sample_complexity import (
     count_non_eps_optimal_steps,
     sample_complexity_report,
 )
+from ramrl.studies import lower_bounds as lb
+from ramrl.studies.lower_bounds import command as lower_bounds_cmd
 
 REQUIRED = ["agent", "variant", "n", "m", "k", "seed", "steps_to_goal", "censored"]
 NS, MS, SEEDS = (8, 16, 32, 64), (2, 4), 8
@@ -221,7 +221,7 @@ def test_lower_bounds_command(tmp_path) -> None:
 
 
 def test_sample_complexity_command_on_the_marble_maze() -> None:
-    from ramrl.cli_locks import sample_complexity as sc_cmd
+    from ramrl.cli.bounds import sample_complexity as sc_cmd
 
     res = CliRunner().invoke(sc_cmd, ["--env", "ramrl/MarbleMaze-v0", "--episodes", "3",
                                       "--json"])

@@ -1,4 +1,5 @@
-"""The ``ramrl`` command line.
+"""``ramrl size``, ``ramrl solve`` and ``ramrl show``: a model's sizes, its optimal policy,
+and a picture of a grid world.
 
 Commands (each prints plain text, or JSON with ``--json``)::
 
@@ -11,54 +12,24 @@ Commands (each prints plain text, or JSON with ``--json``)::
 SPEC is a registered Gymnasium id (``ramrl/MarbleMaze-v0``), a shipped layout name
 (``marble_maze``), a layout file, or layout text (see ``docs/layouts.md`` and
 :func:`ramrl.envs.model_from_spec`).
-
-Adding commands: decorate a function with ``@main.command()`` here, or in another module
-that imports :data:`main` and is listed in :data:`COMMAND_MODULES` (imported at the end of
-this file). Every ramrl error raised inside any command is shown as a one-line
-``Error: ...`` (exit code 1), never a traceback.
 """
 
 from __future__ import annotations
 
-import importlib
-import json
 import math
 from typing import Any
 
 import click
 import numpy as np
 
-import ramrl
-from ramrl.errors import RamrlError
-from ramrl.ram import RAM, size_formulas
+from ramrl.cli._base import RamrlCommand, echo_json, json_number
+from ramrl.planning import evaluate_policy
+from ramrl.planning import solve as solve_model
+from ramrl.ram import RAM, representation_size, size_formulas
 
-__all__ = ["COMMAND_MODULES", "main"]
-
-#: Modules that add commands to :data:`main` with ``@main.command()`` (imported lazily, at
-#: the end of this module, so that they can ``from ramrl.cli import main``).
-COMMAND_MODULES: tuple[str, ...] = ("ramrl.cli_experiments",)
+__all__ = ["show", "size", "solve"]
 
 _ARROW = ("↑", "→", "↓", "←")
-
-
-class RamrlGroup(click.Group):
-    """A click group that turns ramrl errors into clean ``Error: ...`` messages."""
-
-    def invoke(self, ctx: click.Context) -> Any:
-        try:
-            return super().invoke(ctx)
-        except RamrlError as exc:
-            raise click.ClickException(str(exc)) from None
-        except OSError as exc:
-            raise click.ClickException(f"{exc.filename or ''}: {exc.strerror or exc}"
-                                       .lstrip(": ")) from None
-
-
-@click.group(cls=RamrlGroup, context_settings={"help_option_names": ["-h", "--help"]})
-@click.version_option(ramrl.__version__, prog_name="ramrl")
-def main() -> None:
-    """Reinforcement learning with Relocatable Action Models (Leffler, Littman & Edmunds,
-    AAAI 2007): models, planners, the paper's environments and experiments."""
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -92,16 +63,6 @@ class _Model:
                    ram.type_names, ram.outcome_names)
 
 
-def _num(x: float) -> float | None:
-    """A JSON-safe float (``None`` for NaN / infinity)."""
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def _echo_json(data: dict[str, Any]) -> None:
-    click.echo(json.dumps(data, indent=2, allow_nan=False))
-
-
 def _type_label(ram: RAM, c: int) -> str:
     return ram.type_names[c] if ram.type_names else f"type {c}"
 
@@ -131,7 +92,7 @@ def _gap_explanation(measured: dict[str, Any], ram: RAM) -> str:
     return "gap: " + "; ".join(parts) + "."
 
 
-@main.command()
+@click.command(cls=RamrlCommand)
 @click.argument("spec")
 @click.option("--bits", "-B", type=click.FloatRange(min=0, min_open=True), default=32.0,
               show_default=True, help="B, bits to write down one transition probability.")
@@ -144,7 +105,7 @@ def size(spec: str, bits: float, as_json: bool) -> None:
     parameters measured on the model. Logs are base 2, not rounded.
     """
     model = _Model(spec)
-    sizes = ramrl.representation_size(model.ram, bits=bits)
+    sizes = representation_size(model.ram, bits=bits)
     measured = sizes["params"]
     n, m = measured["n"], measured["m"]
     paper = None
@@ -156,7 +117,7 @@ def size(spec: str, bits: float, as_json: bool) -> None:
             ("sparse", "16n log n + 16nB", "n m h (log n + B)"),
             ("ram", "4n + 320B + 5n log n", "n log k + k m l B + n l log n")]
     if as_json:
-        _echo_json({
+        echo_json({
             "spec": spec, "name": model.name, "bits": bits,
             "paper": None if paper is None else {"params": {"n": n, **PAPER_GRID},
                                                  **paper},
@@ -192,7 +153,7 @@ def _policy_grid(model: _Model, policy: np.ndarray) -> list[str]:
     return lines
 
 
-@main.command()
+@click.command(cls=RamrlCommand)
 @click.argument("spec")
 @click.option("--gamma", "-g", type=click.FloatRange(0.0, 1.0), default=1.0,
               show_default=True, help="Discount factor (the paper uses 1).")
@@ -207,30 +168,30 @@ def solve(spec: str, gamma: float, step_reward: float | None, as_json: bool) -> 
     """
     model = _Model(spec)
     ram = model.with_step_reward(step_reward)
-    plan = ramrl.solve(ram, gamma=gamma)
-    ev = ramrl.evaluate_policy(ram, plan.policy, gamma=gamma, on_improper="flag")
+    plan = solve_model(ram, gamma=gamma)
+    ev = evaluate_policy(ram, plan.policy, gamma=gamma, on_improper="flag")
     s0 = model.start
     labels = [_type_label(ram, int(c)) for c in ev.terminal_labels]
-    probs = {lab: _num(p) for lab, p in zip(labels, ev.terminal_probability[s0],
+    probs = {lab: json_number(p) for lab, p in zip(labels, ev.terminal_probability[s0],
                                              strict=True)}
     actions = ram.action_names or tuple(str(a) for a in range(ram.n_actions))
     live = ~ram.terminal_states
     rewards = np.unique(ram.reward[ram.kappa[live]]) if live.any() else np.array([])
     result: dict[str, Any] = {
         "spec": spec, "name": model.name, "gamma": gamma,
-        "step_reward": _num(rewards[0]) if rewards.size == 1 else None,
-        "start_state": s0, "value_start": _num(plan.V[s0]),
-        "expected_steps": _num(ev.steps[s0]), "outcome_probabilities": probs,
+        "step_reward": json_number(rewards[0]) if rewards.size == 1 else None,
+        "start_state": s0, "value_start": json_number(plan.V[s0]),
+        "expected_steps": json_number(ev.steps[s0]), "outcome_probabilities": probs,
         "proper": bool(ev.proper[s0]), "method": plan.method,
         "iterations": plan.iterations, "converged": plan.converged,
         "policy": [int(a) for a in plan.policy],
         "policy_names": [actions[int(a)] for a in plan.policy],
-        "V": [_num(x) for x in plan.V],
+        "V": [json_number(x) for x in plan.V],
     }
     if model.layout is not None:
         result["policy_grid"] = _policy_grid(model, plan.policy)
     if as_json:
-        _echo_json(result)
+        echo_json(result)
         return
     click.echo(f"{model.name}: {ram.n_states} states, {ram.n_actions} actions, "
                f"{ram.n_types} types, {ram.n_outcomes} outcomes")
@@ -257,7 +218,7 @@ def solve(spec: str, gamma: float, step_reward: float | None, as_json: bool) -> 
 
 
 # -- show ----------------------------------------------------------------------------------
-@main.command()
+@click.command(cls=RamrlCommand)
 @click.argument("spec")
 @click.option("--out", "-o", required=True, type=click.Path(dir_okay=False),
               help="Output image file (.png, .pdf, .svg).")
@@ -277,17 +238,15 @@ def show(spec: str, out: str, with_policy: bool, gamma: float, step_reward: floa
     ram = model.with_step_reward(step_reward)
     from ramrl.analysis.maze_plot import save_layout_figure
 
-    policy = ramrl.solve(ram, gamma=gamma).policy if with_policy else None
+    policy = solve_model(ram, gamma=gamma).policy if with_policy else None
     title = model.layout.name + (" with the optimal policy" if with_policy else "")
     try:
         save_layout_figure(model.layout, out, policy, title=title)
     except ValueError as exc:
         raise click.ClickException(f"cannot write {out!r}: {exc}") from None
     if as_json:
-        _echo_json({"spec": spec, "out": out, "policy": with_policy})
+        echo_json({"spec": spec, "out": out, "policy": with_policy})
     else:
         click.echo(f"wrote {out}")
 
 
-for _module in COMMAND_MODULES:
-    importlib.import_module(_module)

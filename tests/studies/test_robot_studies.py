@@ -9,9 +9,11 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from ramrl.cli_robot import figure5, robot_resolution
 from ramrl.errors import ResultsError
-from ramrl.experiments import robot as X
+from ramrl.studies import _robot as X
+from ramrl.studies.figure5 import command as figure5
+from ramrl.studies.figure5 import reproduce_figure5
+from ramrl.studies.robot_resolution import command as robot_resolution
 
 COLUMNS = ["agent", "experiment", "seed", "episode", "return", "steps", "outcome",
            "known_pairs", "pairs", "policy_value", "wall_time", "resolution", "M"]
@@ -20,7 +22,7 @@ COLUMNS = ["agent", "experiment", "seed", "episode", "return", "steps", "outcome
 @pytest.fixture(scope="module")
 def short(tmp_path_factory):
     out = tmp_path_factory.mktemp("fig5")
-    result = X.reproduce_figure5(out, experiments=2, runs=5, Ms=(4, 1),
+    result = reproduce_figure5(out, experiments=2, runs=5, Ms=(4, 1),
                                  resolution=(15, 15, 8))
     return out, result
 
@@ -65,14 +67,14 @@ def test_short_run_claims(short):
 def test_rerun_resumes_and_refuses_other_configs(short):
     out, result = short
     before = {p.name: p.stat().st_mtime_ns for p in (out / "units").glob("*.parquet")}
-    again = X.reproduce_figure5(out, experiments=2, runs=5, Ms=(4, 1),
+    again = reproduce_figure5(out, experiments=2, runs=5, Ms=(4, 1),
                                 resolution=(15, 15, 8), plots=False)
     after = {p.name: p.stat().st_mtime_ns for p in (out / "units").glob("*.parquet")}
     assert before == after
     cols = [c for c in COLUMNS if c != "wall_time"]
     pd.testing.assert_frame_equal(again["episodes"][cols], result["episodes"][cols])
     with pytest.raises(ResultsError, match="another configuration"):
-        X.reproduce_figure5(out, experiments=3, runs=5, resolution=(15, 15, 8), plots=False)
+        reproduce_figure5(out, experiments=3, runs=5, resolution=(15, 15, 8), plots=False)
 
 
 def test_unit_is_deterministic_and_damaged_files_are_redone(tmp_path):
