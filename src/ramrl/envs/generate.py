@@ -92,7 +92,8 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components, dijkstra, minimum_spanning_tree
 
 from ramrl import _validate as v
-from ramrl.envs.gridworld import GridWorldEnv, Layout, parse_layout
+from ramrl.envs.gridworld import GridWorldEnv
+from ramrl.envs.layout import Layout, parse_layout
 from ramrl.errors import ValidationError
 
 __all__ = ["KINDS", "PATTERN_NAMES", "generate_layout", "generated_layout",

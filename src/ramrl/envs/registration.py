@@ -70,6 +70,12 @@ def register_envs() -> None:
         gym.register(id="ramrl/CombinationLock-v0",
                      entry_point="ramrl.envs.combination_lock:CombinationLockEnv",
                      kwargs={"n": 16, "m": 4, "variant": "both-known"})
+    if "ramrl/GeneratedGrid-v0" not in gym.registry:
+        # A seeded generated layout (ramrl.envs.generate): kind, size, seed and the
+        # generator's options as keywords; step reward -1/(4L) unless given.
+        gym.register(id="ramrl/GeneratedGrid-v0",
+                     entry_point="ramrl.envs.generate:make_generated_env",
+                     kwargs={"kind": "rooms", "size": 30, "seed": 0})
     if "ramrl/RobotNavigation-v0" not in gym.registry:
         # No TimeLimit: the env truncates itself at max_steps (default 1000) so that it can
         # report the episode outcome "truncated" in info.

@@ -62,6 +62,7 @@ __all__ = [
     "config_to_dict",
     "load_config",
     "loads_config",
+    "UNIT_FN_ALIASES",
     "resolve_unit_fn",
     "unit_hash",
 ]
@@ -545,8 +546,17 @@ def unit_hash(spec: UnitSpec) -> str:
     return hashlib.sha256(canonical_json(data).encode()).hexdigest()
 
 
+#: Old dotted paths of unit functions that moved -> their new paths. A stored config keeps
+#: the path it was written with (it is part of the config's hash, so changing it would make
+#: every existing results folder "a different config"); :func:`resolve_unit_fn` follows
+#: this table, so folders written before a move still resume and plot. The engine's own
+#: ``ramrl.experiments.runner.run_unit`` (what every shipped study stores) has not moved.
+UNIT_FN_ALIASES: dict[str, str] = {}
+
+
 def resolve_unit_fn(dotted: str) -> Callable[..., Any]:
-    """Import the unit function named by ``dotted`` (``pkg.mod.func`` or ``pkg.mod:func``).
+    """Import the unit function named by ``dotted`` (``pkg.mod.func`` or ``pkg.mod:func``),
+    following :data:`UNIT_FN_ALIASES` for paths that moved.
 
     Raises:
         ConfigError: the module cannot be imported, has no such attribute, or the attribute
@@ -555,6 +565,7 @@ def resolve_unit_fn(dotted: str) -> Callable[..., Any]:
     if not isinstance(dotted, str) or not _DOTTED.match(dotted):
         raise ConfigError(f"unit_fn: expected a dotted path 'package.module.function', "
                           f"got {dotted!r}")
+    dotted = UNIT_FN_ALIASES.get(dotted, dotted)
     module_name, _, attr = dotted.replace(":", ".").rpartition(".")
     try:
         module = importlib.import_module(module_name)

@@ -70,13 +70,13 @@ def elbow(policy_value: np.ndarray, v_star: float, frac: float = 0.9) -> int | N
 def _optimum() -> dict[str, float]:
     import gymnasium as gym
 
-    import ramrl
-    import ramrl.envs  # noqa: F401
+    import ramrl.envs  # noqa: F401  (registers the ramrl ids)
+    from ramrl.planning import evaluate_policy, solve
 
     env = gym.make(ENV_ID)
     ram, start = env.unwrapped.ram, env.unwrapped.start_state
-    plan = ramrl.solve(ram, gamma=1.0)
-    ev = ramrl.evaluate_policy(ram, plan.policy)
+    plan = solve(ram, gamma=1.0)
+    ev = evaluate_policy(ram, plan.policy)
     return {"v_star": float(plan.V[start]), "steps": float(ev.steps[start]),
             "pit_probability": float(ev.terminal_probability[start][
                 list(ev.terminal_labels).index(int(np.flatnonzero(
