@@ -197,6 +197,31 @@ def real(name: str, value: object, low: float | None = None, high: float | None 
     return out
 
 
+def generator(name: str, value: object) -> np.random.Generator:
+    """Return a ``numpy.random.Generator`` for a seed-like ``value``.
+
+    Accepts an integer >= 0 (Python or numpy; any size numpy's ``SeedSequence`` takes), a
+    ``numpy.random.Generator`` (returned as is, so its stream is shared with the caller),
+    a ``numpy.random.SeedSequence``, or ``None`` (fresh OS entropy).
+
+    Raises:
+        ValidationError: anything else (negative integers, floats, bools, strings, arrays),
+            naming ``name``, what is expected and what came.
+    """
+    if isinstance(value, np.random.Generator):
+        return value
+    if value is None or isinstance(value, np.random.SeedSequence):
+        return np.random.default_rng(value)
+    if isinstance(value, np.ndarray) and value.ndim == 0:
+        value = value.item()
+    if (isinstance(value, numbers.Integral) and not isinstance(value, bool | np.bool_)
+            and int(value) >= 0):
+        return np.random.default_rng(int(value))
+    raise ValidationError(f"{name} must be an integer >= 0, a numpy.random.Generator, a "
+                          f"numpy.random.SeedSequence or None, got {value!r} "
+                          f"({type(value).__name__})")
+
+
 def reset_state(options: dict | None, default: int, terminal: np.ndarray) -> int:
     """The start state of ``env.reset(options=...)``: ``options["state"]`` or ``default``.
 
