@@ -112,6 +112,7 @@ def test_one_visit_changes_every_state_of_the_type():
     before = agent.Q_[same, 1].copy()
     env.reset(seed=0, options={"state": s})
     s2, r, term, trunc, info = env.step(1)
+    agent.begin_episode(s)
     agent.observe(s, 1, r, s2, term, trunc, info)
     assert agent.known_[c, 1]
     assert (agent.Q_[same, 1] != before).all()
@@ -174,6 +175,7 @@ def test_bad_rewards_raise(bad):
     env = small_env()
     agent = RAMRmax.from_ram(env.unwrapped.ram, r_max=1.0, M=2, seed=0)
     s = env.unwrapped.start_state
+    agent.begin_episode(s)
     with pytest.raises(ValidationError, match="reward"):
         agent.observe(s, 0, bad, s, False, False)
 
@@ -194,6 +196,7 @@ def _ambiguous_ram():
                                                ("count-all", [1.0, 1.0], 2.0)])
 def test_ambiguity_policies(policy, counts, z):
     agent = RAMRmax.from_ram(_ambiguous_ram(), r_max=0.0, M=1, ambiguity=policy, seed=0)
+    agent.begin_episode(0)
     agent.observe(0, 0, -1.0, 1, True, False)
     np.testing.assert_allclose(agent.counts_[0, 0], counts)
     assert agent.z_[0, 0] == z
@@ -201,6 +204,7 @@ def test_ambiguity_policies(policy, counts, z):
 
 def test_ambiguity_raise():
     agent = RAMRmax.from_ram(_ambiguous_ram(), r_max=0.0, M=1, ambiguity="raise", seed=0)
+    agent.begin_episode(0)
     with pytest.raises(ValidationError, match="several outcomes"):
         agent.observe(0, 0, -1.0, 1, True, False)
 
@@ -209,6 +213,7 @@ def test_impossible_transition_raises():
     ram = ramrl.RAM(kappa=[0, 0, 1], t=[[[1.0]], [[1.0]]], eta=[[2], [2], [2]],
                     reward=[[-1.0], [0.0]], terminal=[False, True])
     agent = RAMRmax.from_ram(ram, r_max=0.0, M=1, seed=0)
+    agent.begin_episode(0)
     with pytest.raises(ValidationError, match="matches no outcome"):
         agent.observe(0, 0, -1.0, 1, False, False)
 
@@ -249,6 +254,7 @@ def test_learned_reward_recovers_the_given_one():
 
 def test_q_learning_update_by_hand():
     agent = QLearning(2, 2, alpha=0.5, gamma=1.0, q0=0.0, seed=0)
+    agent.begin_episode(0)
     agent.observe(0, 1, -1.0, 1, False, False)
     assert agent.Q_[0, 1] == -0.5
     agent.Q_[1] = [2.0, 4.0]

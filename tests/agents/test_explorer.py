@@ -78,14 +78,17 @@ def test_explorer_without_outcome_labels_still_reaches_the_goal() -> None:
 def test_explorer_rejects_inconsistent_transitions() -> None:
     env = CombinationLockEnv(n=6, m=3, variant="eta-known", i_star=2, j_star=1)
     agent = explorer_for(env, seed=0)
+    agent.begin_episode(0)
     with pytest.raises(ValidationError, match="eta"):
         agent.observe(0, 0, -1.0, 3, False, False, {"outcome": 0})   # F from s_0 is s_1
     agent.observe(0, 1, -1.0, 0, False, False, {"outcome": 2})
     with pytest.raises(ValidationError, match="deterministic"):
         agent.observe(1, 1, -1.0, 2, False, False, {"outcome": 0})   # (B, a_1) gave R
+    info_only = Explorer(env.ram.kappa, env.ram.eta, env.ram.terminal, n_actions=3,
+                         outcome_source="info")
+    info_only.begin_episode(0)
     with pytest.raises(ValidationError, match="info"):
-        Explorer(env.ram.kappa, env.ram.eta, env.ram.terminal, n_actions=3,
-                 outcome_source="info").observe(0, 0, -1.0, 1, False, False, {})
+        info_only.observe(0, 0, -1.0, 1, False, False, {})
 
 
 def test_kappa_only_learns_eta_per_state_and_reaches_the_goal() -> None:
@@ -101,6 +104,7 @@ def test_kappa_only_learns_eta_per_state_and_reaches_the_goal() -> None:
     assert np.argmax(agent.counts_[0, 3]) == 1 and np.argmax(agent.counts_[1, 3]) == 1
     # E was tried (and found to lead back to s_0) in several states before s_{i*}.
     assert seen[:7, 1].sum() >= 3
+    agent.begin_episode(0)
     with pytest.raises(ValidationError, match="outcome"):
         agent.observe(0, 0, -1.0, 1, False, False, None)
 

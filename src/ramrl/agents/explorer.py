@@ -39,7 +39,14 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from ramrl import _validate as v
-from ramrl.agents.base import AgentBase
+from ramrl.agents.base import (
+    AgentBase,
+    check_close,
+    check_counts,
+    check_no_plus_inf,
+    check_range,
+    check_scalar_range,
+)
 from ramrl.agents.ram_rmax import RAMRmax, greedy_action
 from ramrl.errors import StateError, ValidationError
 from ramrl.planning import TIE_TOL, solve, value_iteration
@@ -68,10 +75,6 @@ def eta_only_rmax(eta, reward, terminal, *, r_max: float, M: int = 1, gamma: flo
     n = eta_arr.shape[0]
     return RAMRmax(np.arange(n), eta_arr, reward, terminal, r_max=r_max, M=M, gamma=gamma,
                    seed=seed, **kwargs)
-
-
-def _rng(seed: int | np.random.Generator | None) -> np.random.Generator:
-    return seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
 
 
 def _outcome_from(info: dict | None, l: int, required: bool) -> int:
@@ -121,8 +124,9 @@ class Explorer(AgentBase):
             deterministic RAM with this kappa and eta.
     """
 
-    _param_names: ClassVar[tuple[str, ...]] = ("kappa", "eta", "terminal", "n_actions", "seed",
-                                               "outcome_source")
+    _model_params: ClassVar[tuple[str, ...]] = ("kappa", "eta", "terminal", "n_actions",
+                                                "outcome_source")
+    _run_params: ClassVar[tuple[str, ...]] = ("seed",)
 
     def __init__(self, kappa, eta, terminal, *, n_actions: int,
                  seed: int | np.random.Generator | None = None,
@@ -140,7 +144,7 @@ class Explorer(AgentBase):
         self._kappa = np.array(ram.kappa)
         self._eta = np.array(ram.eta)
         self._term = np.array(ram.terminal_states)
-        self.rng_ = _rng(seed)
+        self.rng_ = v.generator("seed", seed)
         self.tried_ = np.zeros((self._k, m), dtype=bool)
         self.candidates_ = np.ones((self._k, m, self._l), dtype=bool)
         self.steps_ = 0
@@ -177,11 +181,13 @@ class Explorer(AgentBase):
         self._dirty = False
 
     # -- protocol --------------------------------------------------------------------------
-    def begin_episode(self, obs: int) -> None:
+    # begin_episode / act / observe are AgentBase's (protocol order, failed calls change
+    # nothing); these are the learner's parts.
+    def _begin(self, obs: int) -> None:
         """Start an episode (what was seen carries over)."""
         v.index("obs", obs, self._n, error=ValidationError)
 
-    def act(self, obs: int) -> int:
+    def _act(self, obs: int) -> int:
         """An unseen action at a target, else the first step of a shortest path to one."""
         s = v.index("obs", obs, self._n, error=ValidationError)
         if self._term[s]:
@@ -199,8 +205,8 @@ class Explorer(AgentBase):
             return int(options[0])
         return int(options[self.rng_.integers(options.size)])
 
-    def observe(self, obs: int, action: int, reward: float, next_obs: int,
-                terminated: bool, truncated: bool, info: dict | None = None) -> None:
+    def _observe(self, obs: int, action: int, reward: float, next_obs: int,
+                 terminated: bool, truncated: bool, info: dict | None) -> None:
         """Record the outcome of (kappa(obs), action)."""
         s = v.index("obs", obs, self._n, error=ValidationError)
         a = v.index("action", action, self._m)
@@ -244,11 +250,20 @@ class Explorer(AgentBase):
         self.steps_ = int(scalars["steps"])
         self._dirty = True
 
-    def get_params(self) -> dict[str, Any]:
-        params = super().get_params()
-        if isinstance(params["seed"], np.random.Generator):
-            params["seed"] = None
-        return params
+    def _check_values(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any],
+                      model: dict[str, Any], fail) -> None:
+        """Untried pairs keep every candidate outcome, tried ones at least one; steps >= 0
+        and at least the number of tried pairs."""
+        tried, cand = arrays["tried"], arrays["candidates"]
+        bad = ~tried & ~cand.all(axis=-1)
+        if bad.any():
+            c, a = (int(i) for i in np.argwhere(bad)[0])
+            fail("candidates", f"[{c}, {a}] rules out outcomes of a pair never tried")
+        bad = tried & ~cand.any(axis=-1)
+        if bad.any():
+            c, a = (int(i) for i in np.argwhere(bad)[0])
+            fail("candidates", f"[{c}, {a}] rules out every outcome of a tried pair")
+        check_scalar_range(fail, "steps", scalars["steps"], int(tried.sum()))
 
 
 class KappaOnlyRmax(AgentBase):
@@ -291,8 +306,9 @@ class KappaOnlyRmax(AgentBase):
         Q_: (n, m) values; policy_: (n,) the planner's policy (warm start).
     """
 
-    _param_names: ClassVar[tuple[str, ...]] = ("kappa", "reward", "terminal", "n_outcomes",
-                                               "r_max", "M", "gamma", "seed", "planner", "tol")
+    _model_params: ClassVar[tuple[str, ...]] = ("kappa", "reward", "terminal", "n_outcomes",
+                                                "r_max", "M", "gamma")
+    _run_params: ClassVar[tuple[str, ...]] = ("seed", "planner", "tol")
 
     def __init__(self, kappa, reward, terminal, *, n_outcomes: int, r_max: float, M: int = 1,
                  gamma: float = 1.0, seed: int | np.random.Generator | None = None,
@@ -322,7 +338,7 @@ class KappaOnlyRmax(AgentBase):
         self._type_reward = reward_arr
         self._state_reward = reward_arr[kappa_arr]
         self._term = term[kappa_arr]
-        self.rng_ = _rng(seed)
+        self.rng_ = v.generator("seed", seed)
         self.counts_ = np.zeros((k, m, l))
         self.z_ = np.zeros((k, m))
         self.eta_ = np.full((n, l), -1, dtype=np.int64)
@@ -369,17 +385,17 @@ class KappaOnlyRmax(AgentBase):
         self.plan_calls_ += 1
 
     # -- protocol --------------------------------------------------------------------------
-    def begin_episode(self, obs: int) -> None:
+    def _begin(self, obs: int) -> None:
         """Start an episode (counts and the learned eta carry over)."""
         v.index("obs", obs, self._n, error=ValidationError)
 
-    def act(self, obs: int) -> int:
+    def _act(self, obs: int) -> int:
         """The greedy action, ties broken by the agent's generator (as RAM-Rmax, line 7)."""
         s = v.index("obs", obs, self._n, error=ValidationError)
         return int(greedy_action(self.Q_, s, self.rng_, TIE_TOL))
 
-    def observe(self, obs: int, action: int, reward: float, next_obs: int,
-                terminated: bool, truncated: bool, info: dict | None = None) -> None:
+    def _observe(self, obs: int, action: int, reward: float, next_obs: int,
+                 terminated: bool, truncated: bool, info: dict | None) -> None:
         """Count the reported outcome, record eta(s, o) = s', and replan if needed."""
         s = v.index("obs", obs, self._n, error=ValidationError)
         a = v.index("action", action, self._m)
@@ -426,8 +442,16 @@ class KappaOnlyRmax(AgentBase):
         self.steps_ = int(scalars["steps"])
         self.plan_calls_ = int(scalars["plan_calls"])
 
-    def get_params(self) -> dict[str, Any]:
-        params = super().get_params()
-        if isinstance(params["seed"], np.random.Generator):
-            params["seed"] = None
-        return params
+    def _check_values(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any],
+                      model: dict[str, Any], fail) -> None:
+        """Counts whole and >= 0 with z their sum, eta in [-1, n), policy in range, no NaN
+        or +inf in Q, and counters that fit the counts."""
+        counts, z = arrays["counts"], arrays["z"]
+        check_counts(fail, "counts", counts)
+        check_counts(fail, "z", z)
+        check_close(fail, "z", z, counts.sum(axis=2), "the sum of counts over outcomes")
+        check_range(fail, "eta", arrays["eta"], -1, self._n - 1)
+        check_no_plus_inf(fail, "Q", arrays["Q"])
+        check_range(fail, "policy", arrays["policy"], 0, self._m - 1)
+        check_scalar_range(fail, "steps", scalars["steps"], float(z.sum()))
+        check_scalar_range(fail, "plan_calls", scalars["plan_calls"], 0, scalars["steps"])

@@ -22,7 +22,7 @@ import numba
 import numpy as np
 
 from ramrl import _validate as v
-from ramrl.agents.base import AgentBase
+from ramrl.agents.base import AgentBase, check_no_plus_inf, check_scalar_range
 from ramrl.agents.ram_rmax import greedy_action
 from ramrl.errors import ValidationError
 from ramrl.planning import TIE_TOL
@@ -70,8 +70,10 @@ class QLearning(AgentBase):
         Q_: (n, m) action values.
     """
 
-    _param_names: ClassVar[tuple[str, ...]] = ("n_states", "n_actions", "alpha", "epsilon",
-                                               "gamma", "q0", "seed")
+    # Q's meaning and its update rule (must match to load), and the seed (may differ).
+    _model_params: ClassVar[tuple[str, ...]] = ("n_states", "n_actions", "alpha", "epsilon",
+                                                "gamma", "q0")
+    _run_params: ClassVar[tuple[str, ...]] = ("seed",)
 
     def __init__(self, n_states: int, n_actions: int, *, alpha: float = 0.1,
                  epsilon: float = 0.0, gamma: float = 1.0, q0: float = 0.0,
@@ -84,7 +86,7 @@ class QLearning(AgentBase):
         self._epsilon = v.real("epsilon", epsilon, 0.0, 1.0)
         self._gamma = v.real("gamma", gamma, 0.0, 1.0)
         self.Q_ = np.full((self._n, self._m), v.real("q0", q0))
-        self.rng_ = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
+        self.rng_ = v.generator("seed", seed)
         self.steps_ = 0
 
     @classmethod
@@ -92,17 +94,19 @@ class QLearning(AgentBase):
         """Build for an environment's sizes (Q-learning uses nothing else of the model)."""
         return cls(ram.n_states, ram.n_actions, **kwargs)
 
-    def begin_episode(self, obs: int) -> None:
+    # begin_episode / act / observe are AgentBase's (protocol order, failed calls change
+    # nothing); these are the learner's parts.
+    def _begin(self, obs: int) -> None:
         """Start an episode (Q carries over)."""
         v.index("obs", obs, self._n, error=ValidationError)
 
-    def act(self, obs: int) -> int:
+    def _act(self, obs: int) -> int:
         """The epsilon-greedy action."""
         s = v.index("obs", obs, self._n, error=ValidationError)
         return int(q_act(self.Q_, s, self.rng_, self._epsilon, TIE_TOL))
 
-    def observe(self, obs: int, action: int, reward: float, next_obs: int,
-                terminated: bool, truncated: bool, info: dict | None = None) -> None:
+    def _observe(self, obs: int, action: int, reward: float, next_obs: int,
+                 terminated: bool, truncated: bool, info: dict | None) -> None:
         """Apply the Q-learning update."""
         s = v.index("obs", obs, self._n, error=ValidationError)
         a = v.index("action", action, self._m)
@@ -121,8 +125,8 @@ class QLearning(AgentBase):
         self.Q_[...] = arrays["Q"]
         self.steps_ = int(scalars["steps"])
 
-    def get_params(self) -> dict[str, Any]:
-        params = super().get_params()
-        if isinstance(params["seed"], np.random.Generator):
-            params["seed"] = None
-        return params
+    def _check_values(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any],
+                      model: dict[str, Any], fail) -> None:
+        """A loaded Q must be finite, and steps >= 0."""
+        check_no_plus_inf(fail, "Q", arrays["Q"], finite=True)
+        check_scalar_range(fail, "steps", scalars["steps"], 0)

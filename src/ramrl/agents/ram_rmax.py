@@ -46,7 +46,14 @@ import numba
 import numpy as np
 
 from ramrl import _validate as v
-from ramrl.agents.base import AgentBase
+from ramrl.agents.base import (
+    AgentBase,
+    check_close,
+    check_counts,
+    check_no_plus_inf,
+    check_range,
+    check_scalar_range,
+)
 from ramrl.errors import StateError, ValidationError
 from ramrl.planning import (
     DENSE_MAX,
@@ -225,10 +232,12 @@ class RAMRmax(AgentBase):
         ValidationError / ShapeError: bad arrays or parameters.
     """
 
-    _param_names: ClassVar[tuple[str, ...]] = (
-        "kappa", "eta", "reward", "terminal", "r_max", "M", "gamma", "seed",
-        "outcome_source", "ambiguity", "freeze_at_M", "learn_reward", "planner", "tol",
-        "max_iter")
+    # What the counts and estimates mean (must match to load a checkpoint), and how they
+    # are computed (may differ); see ramrl.agents.base.
+    _model_params: ClassVar[tuple[str, ...]] = (
+        "kappa", "eta", "reward", "terminal", "r_max", "M", "gamma", "outcome_source",
+        "ambiguity", "freeze_at_M", "learn_reward")
+    _run_params: ClassVar[tuple[str, ...]] = ("seed", "planner", "tol", "max_iter")
 
     def __init__(self, kappa, eta, reward, terminal, *, r_max: float, M: int = 5,
                  gamma: float = 1.0, seed: int | np.random.Generator | None = None,
@@ -290,8 +299,7 @@ class RAMRmax(AgentBase):
                                       "planner='value-iteration'")
         if not self.learn_reward and (ram.reward[self._live_pairs] > self._r_max).any():
             raise ValidationError(f"reward has entries above r_max = {self._r_max}")
-        self.rng_ = (self.seed if isinstance(self.seed, np.random.Generator)
-                     else np.random.default_rng(self.seed))
+        self.rng_ = v.generator("seed", self.seed)
         self.counts_ = np.zeros((k, m, l))
         self.z_ = np.zeros((k, m))
         self.t_hat_ = np.zeros((k, m, l))
@@ -324,18 +332,19 @@ class RAMRmax(AgentBase):
         return int((self.known_ & self._live_pairs).sum())
 
     # -- protocol --------------------------------------------------------------------------
-    def begin_episode(self, obs: int) -> None:
+    # begin_episode / act / observe are AgentBase's (protocol order, and a failed observe
+    # changes nothing); these are the learner's parts.
+    def _begin(self, obs: int) -> None:
         """Start an episode (nothing to reset: Algorithm 1 carries t_C and Q across runs)."""
         v.index("obs", obs, self.n_states, error=ValidationError)
-        self._episode_open = True
 
-    def act(self, obs: int) -> int:
+    def _act(self, obs: int) -> int:
         """Line 7: the greedy action, ties broken by the agent's generator."""
         s = v.index("obs", obs, self.n_states, error=ValidationError)
         return int(greedy_action(self.Q_, s, self.rng_, TIE_TOL))
 
-    def observe(self, obs: int, action: int, reward: float, next_obs: int,
-                terminated: bool, truncated: bool, info: dict | None = None) -> None:
+    def _observe(self, obs: int, action: int, reward: float, next_obs: int,
+                 terminated: bool, truncated: bool, info: dict | None) -> None:
         """Lines 8-17: count the outcome of (obs, action) -> next_obs and replan."""
         s = v.index("obs", obs, self.n_states, error=ValidationError)
         a = v.index("action", action, self.n_actions)
@@ -362,8 +371,6 @@ class RAMRmax(AgentBase):
             self.policy_) if self.n_states <= DENSE_MAX else self._step_sparse(s, a, s2,
                                                                                  outcome)
         self._after_step(status, iters, time.perf_counter() - start, s, a, s2)
-        if terminated or truncated:
-            self._episode_open = False
 
     def _after_step(self, status: int, iters: int, seconds: float, s: int, a: int,
                     s2: int) -> None:
@@ -451,8 +458,44 @@ class RAMRmax(AgentBase):
         self.plan_iterations_ = int(scalars["plan_iterations"])
         self.plan_seconds_ = float(scalars["plan_seconds"])
 
-    def get_params(self) -> dict[str, Any]:
-        params = super().get_params()
-        if isinstance(params["seed"], np.random.Generator):
-            params["seed"] = None
-        return params
+    def _check_values(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any],
+                      model: dict[str, Any], fail) -> None:
+        """What a loaded state must satisfy (see ramrl.agents.base): counts >= 0 (whole
+        numbers unless split among ambiguous outcomes), z their sum, known = z >= M,
+        t_hat = counts / z in [0, 1], policy in range, no NaN or +inf values, and step
+        counters that fit the counts."""
+        ambiguity = model.get("ambiguity", self.ambiguity)
+        integer = ambiguity != "split" or model.get("outcome_source",
+                                                    self.outcome_source) == "info"
+        counts, z, t_hat = arrays["counts"], arrays["z"], arrays["t_hat"]
+        check_counts(fail, "counts", counts, integer)
+        check_counts(fail, "z", z)
+        check_close(fail, "z", z, counts.sum(axis=2), "the sum of counts over outcomes")
+        M = float(model["M"]) if isinstance(model["M"], int | float) else float(self._M)
+        if not np.array_equal(arrays["known"], z >= M):
+            c, a = (int(i) for i in np.argwhere(arrays["known"] != (z >= M))[0])
+            fail("known", f"[{c}, {a}] = {bool(arrays['known'][c, a])} but z[{c}, {a}] = "
+                          f"{z[c, a]} and M = {model['M']}")
+        check_range(fail, "t_hat", t_hat, 0.0, 1.0)
+        zz = z[..., None]
+        expected = np.divide(counts, zz, out=np.zeros_like(counts), where=zz > 0)
+        check_close(fail, "t_hat", t_hat, expected, "counts / z")
+        for key in ("Q", "V"):
+            check_no_plus_inf(fail, key, arrays[key])
+        check_range(fail, "policy", arrays["policy"], 0, self.n_actions - 1)
+        for key in ("reward", "term_value"):
+            check_no_plus_inf(fail, key, arrays[key], finite=True)
+        if "reward_n" in arrays:
+            check_counts(fail, "reward_n", arrays["reward_n"])
+            check_counts(fail, "entry_n", arrays["entry_n"])
+            check_no_plus_inf(fail, "reward_sum", arrays["reward_sum"], finite=True)
+            check_no_plus_inf(fail, "entry_sum", arrays["entry_sum"], finite=True)
+        steps = scalars["steps"]
+        check_scalar_range(fail, "steps", steps, 0)
+        per_step = counts.shape[2] if ambiguity == "count-all" else 1
+        if z.sum() > steps * per_step + 1e-6:
+            fail("steps", f"= {steps}, fewer than the {z.sum():g} samples counted in z")
+        check_scalar_range(fail, "all_known_step", scalars["all_known_step"], -1, steps)
+        check_scalar_range(fail, "plan_calls", scalars["plan_calls"], 0, steps)
+        check_scalar_range(fail, "plan_iterations", scalars["plan_iterations"], 0)
+        check_scalar_range(fail, "plan_seconds", scalars["plan_seconds"], 0.0)

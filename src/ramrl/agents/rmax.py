@@ -19,6 +19,7 @@ from typing import Any, ClassVar, Literal
 import numpy as np
 
 from ramrl import _validate as v
+from ramrl.agents.base import check_range
 from ramrl.agents.ram_rmax import RAMRmax
 from ramrl.errors import ValidationError
 from ramrl.ram import RAM
@@ -43,9 +44,11 @@ class Rmax(RAMRmax):
         eta_: (n, L) int, the successors observed from each state, -1 in unused slots.
     """
 
-    _param_names: ClassVar[tuple[str, ...]] = (
-        "n_states", "n_actions", "reward", "terminal", "r_max", "M", "gamma", "seed",
-        "freeze_at_M", "learn_reward", "planner", "tol", "max_iter", "slots")
+    # slots is a run parameter: only the initial capacity of the slot table, which grows.
+    _model_params: ClassVar[tuple[str, ...]] = (
+        "n_states", "n_actions", "reward", "terminal", "r_max", "M", "gamma", "freeze_at_M",
+        "learn_reward")
+    _run_params: ClassVar[tuple[str, ...]] = ("seed", "planner", "tol", "max_iter", "slots")
 
     def __init__(self, n_states: int, n_actions: int, reward, terminal, *, r_max: float,
                  M: int = 5, gamma: float = 1.0,
@@ -81,13 +84,16 @@ class Rmax(RAMRmax):
         return cls(ram.n_states, ram.n_actions, ram.reward[ram.kappa], ram.terminal_states,
                    **kwargs)
 
-    def observe(self, obs: int, action: int, reward: float, next_obs: int,
-                terminated: bool, truncated: bool, info: dict | None = None) -> None:
-        """Record s' in the slots of s (learning eta), then RAM-Rmax's count and replan."""
+    def _observe(self, obs: int, action: int, reward: float, next_obs: int,
+                 terminated: bool, truncated: bool, info: dict | None) -> None:
+        """Record s' in the slots of s (learning eta), then RAM-Rmax's count and replan.
+
+        The slot table may grow here; if the step then fails, AgentBase's transaction puts
+        it back."""
         s = v.index("obs", obs, self.n_states_, error=ValidationError)
         s2 = v.index("next_obs", next_obs, self.n_states_, error=ValidationError)
-        super().observe(obs, action, reward, next_obs, terminated, truncated,
-                        {"outcome": self._slot(s, s2)})
+        super()._observe(obs, action, reward, next_obs, terminated, truncated,
+                         {"outcome": self._slot(s, s2)})
 
     def _slot(self, s: int, s2: int) -> int:
         row = self._eta[s]
@@ -125,25 +131,46 @@ class Rmax(RAMRmax):
     def _array_state(self) -> dict[str, np.ndarray]:
         return {**super()._array_state(), "eta": self._eta}
 
+    def _array_spec(self) -> dict[str, tuple[tuple[int | range, ...], np.dtype]]:
+        # The slot table has grown to some width L in [1, n] (the same for all three).
+        spec = super()._array_spec()
+        L = range(1, self.n_states_ + 1)
+        for key in ("eta", "counts", "t_hat"):
+            shape, dtype = spec[key]
+            spec[key] = (shape[:-1] + (L,), dtype)
+        return spec
+
+    def _check_values(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any],
+                      model: dict[str, Any], fail) -> None:
+        """RAM-Rmax's checks, plus the slot table: one width L, entries in [-1, n), the
+        used slots of a row first and distinct, and no counts in unused slots."""
+        eta = arrays["eta"]
+        n, L = eta.shape
+        for key in ("counts", "t_hat"):
+            if arrays[key].shape[2] != L:
+                fail(key, f"has {arrays[key].shape[2]} outcome slots but eta has {L}")
+        check_range(fail, "eta", eta, -1, n - 1)
+        used = eta >= 0
+        if (used[:, 1:] & ~used[:, :-1]).any():
+            s = int(np.argwhere(used[:, 1:] & ~used[:, :-1])[0, 0])
+            fail("eta", f"[{s}] = {eta[s].tolist()} has a used slot after an unused one")
+        ordered = np.sort(np.where(used, eta, -1 - np.arange(L)), axis=1)
+        if (ordered[:, 1:] == ordered[:, :-1]).any():
+            s = int(np.argwhere(ordered[:, 1:] == ordered[:, :-1])[0, 0])
+            fail("eta", f"[{s}] = {eta[s].tolist()} names a successor twice")
+        stray = (arrays["counts"] > 0) & ~used[:, None, :]
+        if stray.any():
+            s, a, o = (int(i) for i in np.argwhere(stray)[0])
+            fail("counts", f"[{s}, {a}, {o}] = {arrays['counts'][s, a, o]!r} counts an unused "
+                           f"slot (eta[{s}, {o}] = -1)")
+        super()._check_values(arrays, scalars, model, fail)
+
     def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
-        L = arrays["eta"].shape[1]
-        while self._eta.shape[1] < L:
-            self._grow()
-        self._eta = np.array(arrays.pop("eta"))
+        # The loaded slot table replaces ours, whatever width each has.
+        self._eta = arrays.pop("eta")
         self.eta_ = self._eta
         self._eta_safe = np.where(self._eta < 0, np.arange(self._eta.shape[0])[:, None],
                                   self._eta)
+        self.counts_, self.t_hat_ = arrays.pop("counts"), arrays.pop("t_hat")
         self._structure_dirty = True
         super()._set_state(arrays, scalars)
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        """Restore a :meth:`state_dict` (the slot table may have grown since construction)."""
-        if "eta" in state:
-            L = np.asarray(state["eta"]).shape[-1]
-            while self._eta.shape[1] < L:
-                self._grow()
-        super().load_state_dict(state)
-
-    def get_params(self) -> dict[str, Any]:
-        return {name: getattr(self, name) for name in self._param_names} | (
-            {"seed": None} if isinstance(self.seed, np.random.Generator) else {})
