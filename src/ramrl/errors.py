@@ -12,8 +12,10 @@
     ├── LayoutError (ValueError)        a malformed grid-world layout (file, line, column)
     ├── ConfigError (ValueError)        an experiment config: unknown key, wrong type, bad value
     │                                   (file, key, line)
-    ├── CheckpointError (ValueError)    a saved agent that cannot be loaded: truncated, not a
-    │                                   checkpoint, wrong agent class, future version, bad keys
+    ├── CheckpointError (ValueError)    a saved agent that cannot be loaded: missing, truncated,
+    │                                   not a checkpoint, wrong agent class, future version, bad
+    │                                   keys, shapes, dtypes or values, other model parameters
+    │                                   (the message names the file and the entry)
     ├── ResultsError                    a results folder that is corrupt, unwritable, or holds a
     │                                   different config than the one asked for
     ├── ConvergenceError (RuntimeError) a planner did not converge, or a policy never terminates
@@ -91,7 +93,11 @@ class ConfigError(RamrlError, ValueError):
 
 
 class CheckpointError(RamrlError, ValueError):
-    """A checkpoint cannot be loaded into this agent."""
+    """A checkpoint (or a ``state_dict``) cannot be loaded into this agent.
+
+    The message names the file and the entry (``"<path>: entry 'counts': ..."``); the agent
+    is left unchanged.
+    """
 
 
 class ResultsError(RamrlError):

@@ -377,14 +377,13 @@ class AgentBase:
         for name in self._model_params:
             ours, theirs = getattr(self, name), ckpt.model_params[name]
             if not _same_param(ours, theirs):
-                mismatches.append(f"{name}: this agent has {_show(ours)}, the checkpoint "
-                                  f"{_show(theirs)}")
+                mismatches.append(f"entry {_PARAM_PREFIX + name!r}: this agent has "
+                                  f"{_show(ours)}, the checkpoint {_show(theirs)}")
         if mismatches and not allow_model_mismatch:
-            raise CheckpointError(f"{path}: the checkpoint was made with other model "
-                                  f"parameters than this {type(self).__name__}'s ("
-                                  + "; ".join(mismatches) + "); build the agent with the "
-                                  "checkpoint's parameters (checkpoint_params), or pass "
-                                  "allow_model_mismatch=True")
+            raise CheckpointError(f"{path}: made with other model parameters than this "
+                                  f"{type(self).__name__}'s: " + "; ".join(mismatches)
+                                  + ". Build the agent with the checkpoint's parameters "
+                                  "(checkpoint_params), or pass allow_model_mismatch=True")
         model = {**self._own_model(), **{k: v for k, v in ckpt.model_params.items()
                                          if not isinstance(v, _Shape)}}
         self._install(ckpt.state, str(path), model)
@@ -775,7 +774,7 @@ def check_counts(fail: Fail, key: str, arr: np.ndarray, integer: bool = True) ->
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])
         what = "a whole number >= 0" if integer else "a finite number >= 0"
-        fail(key, f"[{', '.join(map(str, index))}] = {arr[index]!r} is not {what}")
+        fail(key, f"[{', '.join(map(str, index))}] = {arr[index].item()!r} is not {what}")
 
 
 def check_range(fail: Fail, key: str, arr: np.ndarray, low: float, high: float,
@@ -784,7 +783,7 @@ def check_range(fail: Fail, key: str, arr: np.ndarray, low: float, high: float,
     bad = ~((arr >= low) & (arr <= high))
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])
-        fail(key, f"[{', '.join(map(str, index))}] = {arr[index]!r} is outside "
+        fail(key, f"[{', '.join(map(str, index))}] = {arr[index].item()!r} is outside "
                   f"[{low}, {high}]{what}")
 
 
@@ -793,8 +792,8 @@ def check_close(fail: Fail, key: str, got: np.ndarray, want: np.ndarray, what: s
     bad = ~np.isclose(got, want, rtol=1e-9, atol=1e-9)
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])
-        fail(key, f"[{', '.join(map(str, index))}] = {got[index]!r} is inconsistent: "
-                  f"{what} gives {want[index]!r}")
+        fail(key, f"[{', '.join(map(str, index))}] = {got[index].item()!r} is inconsistent: "
+                  f"{what} gives {want[index].item()!r}")
 
 
 def check_no_plus_inf(fail: Fail, key: str, arr: np.ndarray, finite: bool = False) -> None:
@@ -803,7 +802,7 @@ def check_no_plus_inf(fail: Fail, key: str, arr: np.ndarray, finite: bool = Fals
     bad = np.isnan(arr) | (arr == np.inf) | (~np.isfinite(arr) if finite else False)
     if bad.any():
         index = tuple(int(i) for i in np.argwhere(bad)[0])
-        fail(key, f"[{', '.join(map(str, index))}] = {arr[index]!r} is not "
+        fail(key, f"[{', '.join(map(str, index))}] = {arr[index].item()!r} is not "
                   f"{'finite' if finite else 'a value (NaN or +inf)'}")
 
 

@@ -161,8 +161,8 @@ class Rmax(RAMRmax):
         stray = (arrays["counts"] > 0) & ~used[:, None, :]
         if stray.any():
             s, a, o = (int(i) for i in np.argwhere(stray)[0])
-            fail("counts", f"[{s}, {a}, {o}] = {arrays['counts'][s, a, o]!r} counts an unused "
-                           f"slot (eta[{s}, {o}] = -1)")
+            fail("counts", f"[{s}, {a}, {o}] = {arrays['counts'][s, a, o].item()!r} counts "
+                           f"an unused slot (eta[{s}, {o}] = -1)")
         super()._check_values(arrays, scalars, model, fail)
 
     def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
