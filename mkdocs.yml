@@ -49,8 +49,6 @@ plugins:
         python:
           paths: [src]
           options:
-            extensions:
-              - docs/_scripts/griffe_docstrings.py:DocstringConventions
             docstring_style: google
             docstring_options:
               warn_unknown_params: false

@@ -75,7 +75,7 @@ class RAM:
         ProbabilityError: a row of t for a non-terminal type is not a probability vector, or
             t gives positive probability to an outcome whose eta is -1.
 
-    Example:
+    Examples:
         >>> import numpy as np, ramrl
         >>> ram = ramrl.RAM(kappa=[0, 1], t=[[[0.9, 0.1]], [[1.0, 0.0]]],
         ...                 eta=[[0, 1], [1, 1]], reward=[[-1.0], [0.0]],

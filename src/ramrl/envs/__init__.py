@@ -19,7 +19,7 @@ Every ramrl environment exposes ``env.unwrapped.ram`` (a :class:`ramrl.RAM`),
 ``env.unwrapped.mdp`` (``ramrl.to_mdp(ram)``) and reports ``info["outcome"]`` on each step.
 :func:`get_ram` finds the RAM of any env, also one wrapped in :class:`RAMWrapper`.
 
-Example:
+Examples:
     >>> import gymnasium, ramrl.envs
     >>> env = gymnasium.make("ramrl/GridWorld-v0")
     >>> obs, info = env.reset(seed=0)

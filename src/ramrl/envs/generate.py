@@ -67,7 +67,7 @@ goal the farthest cell, L = 27)::
     |. .|. . . . . . .|
     +-+-+-+-+-+-+-+-+-+
 
-Example:
+Examples:
     >>> from ramrl.envs.generate import generate_layout, generated_layout
     >>> text = generate_layout("rooms", 9, seed=1)
     >>> text == generate_layout("rooms", 9, seed=1)
@@ -594,7 +594,7 @@ def make_generated_env(kind: str = "rooms", size: int = 30, seed: int = 0,
     ``seed`` seeds the *layout*; the episode randomness is seeded by ``env.reset(seed=...)``
     as usual. ``options`` are the other arguments of :func:`generate_layout`.
 
-    Example:
+    Examples:
         >>> env = make_generated_env("maze", 9, seed=2)
         >>> int(env.observation_space.n), env.reset(seed=0)[0] == env.start_state
         (81, True)

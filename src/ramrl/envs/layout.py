@@ -72,8 +72,10 @@ STAY = 4
 DELTAS = np.array([[-1, 0], [0, 1], [1, 0], [0, -1]], dtype=np.int64)
 #: Wall-pattern bit of each direction N, E, S, W.
 WALL_BITS = np.array([1, 2, 4, 8], dtype=np.int64)
-#: The type of pit cells and of goal cells.
-PIT, GOAL = 16, 17
+#: The type of pit cells.
+PIT = 16
+#: The type of goal cells.
+GOAL = 17
 
 
 def _pattern_name(bits: int) -> str:
@@ -528,7 +530,7 @@ def load_layout(layout: Layout | str | os.PathLike[str]) -> Layout:
     Raises:
         LayoutError: not found, unreadable or malformed (with line and column).
 
-    Example:
+    Examples:
         >>> import ramrl.envs
         >>> ramrl.envs.load_layout("+-+-+\\n|S G|\\n+-+-+\\n").n_states
         2

@@ -60,7 +60,7 @@ SCHEME = ("unit = SeedSequence(root_seed, spawn_key=(experiment, agent_key)); "
 def agent_key(agent_id: str) -> int:
     """A stable 32-bit integer for an agent id: the first 4 bytes (big-endian) of its sha256.
 
-    Example:
+    Examples:
         >>> agent_key("ram-rmax") == agent_key("ram-rmax")
         True
     """
@@ -132,7 +132,7 @@ class UnitSeeds:
 def unit_seeds(spec: UnitSpec) -> UnitSeeds:
     """Every stream of a unit, from its spec.
 
-    Example:
+    Examples:
         >>> seeds = unit_seeds(spec)                       # doctest: +SKIP
         >>> obs, info = env.reset(seed=seeds.env_seed)     # doctest: +SKIP
         >>> agent = RamRmax(..., rng=seeds.agent_rng())    # doctest: +SKIP
