@@ -156,7 +156,7 @@ def theorem1(n: int, m: int, k: int, l: int, epsilon: float, delta: float, gamma
         ..., "explicit": ..., "numerator": n^2 m}, "ratio_rough_steps": Rmax / RAM-Rmax,
         "vacuous": gamma == 1, "sources": SOURCES}``.
 
-    Example:
+    Examples:
         >>> out = theorem1(69, 4, 16, 5, epsilon=0.1, delta=0.05, gamma=0.9)
         >>> out["ram_rmax"]["rough"]["numerator"], out["rmax"]["numerator"]
         (320, 19044)
@@ -164,9 +164,9 @@ def theorem1(n: int, m: int, k: int, l: int, epsilon: float, delta: float, gamma
     n = v.positive_int("n", n)
     ram = {"rough": theorem1_rough(k, m, l, epsilon, gamma),
            "explicit": theorem1_explicit(k, m, l, epsilon, delta, gamma, r_max)}
-    flat = {"rough": theorem1_rough(n, m, n, epsilon, gamma),
-            "explicit": theorem1_explicit(n, m, n, epsilon, delta, gamma, r_max),
-            "numerator": n * n * int(m)}
+    flat: dict[str, Any] = {"rough": theorem1_rough(n, m, n, epsilon, gamma),
+                            "explicit": theorem1_explicit(n, m, n, epsilon, delta, gamma, r_max),
+                            "numerator": n * n * int(m)}
     a, b = flat["rough"]["steps"], ram["rough"]["steps"]
     ratio = flat["numerator"] / ram["rough"]["numerator"] if math.isinf(a) else a / b
     return {

@@ -91,6 +91,12 @@ class LayoutError(RamrlError, ValueError):
 class ConfigError(RamrlError, ValueError):
     """An experiment config is malformed: unknown key, wrong type, out-of-range value."""
 
+    # Set by the raiser (ramrl.experiments.config) right after construction; declared here,
+    # without values, so that they are typed.
+    source: str | None
+    line: int | None
+    key: str | None
+
 
 class CheckpointError(RamrlError, ValueError):
     """A checkpoint (or a ``state_dict``) cannot be loaded into this agent.

@@ -44,7 +44,7 @@ from __future__ import annotations
 import numbers
 from dataclasses import dataclass
 from functools import cached_property
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, cast
 
 import gymnasium as gym
 import numpy as np
@@ -79,10 +79,11 @@ F, E, R = 0, 1, 2
 Variant = Literal["eta-known", "kappa-known", "both-known"]
 
 
-def _check_variant(variant: object) -> str:
+def _check_variant(variant: object) -> Variant:
     if variant not in VARIANTS:
         raise ValidationError(f"variant must be one of {list(VARIANTS)}, got {variant!r}")
-    return str(variant)
+    # cast: variant is one of VARIANTS, the values of Variant.
+    return cast(Variant, str(variant))
 
 
 def lock_ram(n: int, m: int, variant: Variant, i_star: int, j_star: int, *,
@@ -189,7 +190,7 @@ class CombinationLockEnv(gym.Env[int, int]):
     Raises:
         ValidationError: a bad parameter.
 
-    Example:
+    Examples:
         >>> env = CombinationLockEnv(n=5, m=3, variant="eta-known", i_star=2, j_star=1)
         >>> obs, info = env.reset(seed=0)
         >>> [env.step(a)[0] for a in (0, 0, 1)]
@@ -221,12 +222,15 @@ class CombinationLockEnv(gym.Env[int, int]):
                                  step_reward=step_reward, goal_reward=goal_reward)
         self.step_reward, self.goal_reward = float(step_reward), float(goal_reward)
         self.render_mode = render_mode
-        self.observation_space = spaces.Discrete(self.n)
-        self.action_space = spaces.Discrete(self.m)
+        # The ignores: Discrete is typed Space[np.int64], the observations and actions of
+        # gym.Env[int, int] are Python ints (which Discrete contains).
+        self.observation_space = spaces.Discrete(self.n)  # type: ignore[assignment]
+        self.action_space = spaces.Discrete(self.m)  # type: ignore[assignment]
         self.start_state, self.goal_state = 0, self.n - 1
         self.state: int | None = None
         # Deterministic tables for the step: outcome of (s, a) and its next state.
-        self._outcome = np.argmax(self.ram.t[self.ram.kappa], axis=-1)       # (n, m)
+        t = cast(np.ndarray, self.ram.t)  # cast: lock_ram always builds t
+        self._outcome = np.argmax(t[self.ram.kappa], axis=-1)                # (n, m)
         self._next = self.ram.eta[np.arange(self.n)[:, None], self._outcome]  # (n, m)
         self._terminal = self.ram.terminal_states
 

@@ -85,7 +85,7 @@ from __future__ import annotations
 
 import numbers
 from collections.abc import Iterable
-from typing import Any
+from typing import Any, SupportsInt, cast
 
 import numpy as np
 import scipy.sparse as sp
@@ -126,7 +126,8 @@ def _grid_size(size: object, rows: object, cols: object) -> tuple[int, int]:
             raise ValidationError(f"{name} is required: give size or both rows and cols")
         if v.positive_int(name, val) < 2:
             raise ValidationError(f"{name} must be an integer >= 2, got {val!r}")
-    return int(R), int(C)  # type: ignore[arg-type]
+    # cast: v.positive_int accepted R and C above (integers, or 0-d integer arrays).
+    return int(cast(SupportsInt, R)), int(cast(SupportsInt, C))
 
 
 def _place(name: str, value: object, R: int, C: int, allow_far: bool) -> tuple[int, int] | None:
@@ -413,8 +414,8 @@ def _attempt(kind: str, R: int, C: int, rng: np.random.Generator, opts: dict[str
     if goal is None:
         far = np.where(np.isfinite(dist) & ~pits, dist, -1.0)
         far[start] = -1.0
-        goal = np.unravel_index(int(np.argmax(far)), far.shape)
-        goal = (int(goal[0]), int(goal[1]))
+        far_cell = np.unravel_index(int(np.argmax(far)), far.shape)
+        goal = (int(far_cell[0]), int(far_cell[1]))
     if not np.isfinite(dist[goal]) or goal == start:
         return None
     if kind != "rooms" and opts["pit_density"] > 0:
@@ -505,7 +506,7 @@ def _generate(kind: str, size: int | None, seed: int, rows: int | None, cols: in
     result = None
     for _ in range(_MAX_ATTEMPTS):
         rng = np.random.default_rng(seq.spawn(1)[0])
-        result = _attempt(kind, R, C, rng, opts, start_cell, goal_cell, allowed)  # type: ignore[arg-type]
+        result = _attempt(kind, R, C, rng, opts, start_cell, goal_cell, allowed)
         if result is not None:
             break
     if result is None:

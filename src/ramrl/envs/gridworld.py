@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import os
 from functools import cached_property
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -80,8 +80,8 @@ class GridWorldEnv(gym.Env[int, int]):
 
     Attributes:
         layout: the :class:`Layout`. ram: its :class:`ramrl.RAM`. mdp: ``to_mdp(ram)``.
-        start_state: the start cell's state index. state: the current state (or ``None``
-        before the first reset).
+        start_state: the start cell's state index.
+        state: the current state (or ``None`` before the first reset).
 
     Raises:
         LayoutError: a bad layout. ValidationError: a bad override or render mode.
@@ -101,13 +101,16 @@ class GridWorldEnv(gym.Env[int, int]):
             slip=slip)
         self.ram: RAM = self.layout.ram
         self.render_mode = render_mode
-        self.observation_space = spaces.Discrete(self.ram.n_states)
-        self.action_space = spaces.Discrete(4)
+        # The ignores: Discrete is typed Space[np.int64], the observations and actions of
+        # gym.Env[int, int] are Python ints (which Discrete contains).
+        self.observation_space = spaces.Discrete(self.ram.n_states)  # type: ignore[assignment]
+        self.action_space = spaces.Discrete(4)  # type: ignore[assignment]
         self.start_state: int = self.layout.start_state
         self.state: int | None = None
-        cum = np.cumsum(self.ram.t, axis=-1)
+        t = cast(np.ndarray, self.ram.t)  # cast: a layout's RAM always has t (layout_to_ram)
+        cum = np.cumsum(t, axis=-1)
         # Outcomes past the last positive one must be unreachable, whatever the rounding.
-        last = self.ram.t.shape[-1] - 1 - np.argmax(self.ram.t[..., ::-1] > 0, axis=-1)
+        last = t.shape[-1] - 1 - np.argmax(t[..., ::-1] > 0, axis=-1)
         cum[np.arange(cum.shape[-1]) >= last[..., None]] = 1.0
         self._cum_t = cum
         self._terminal_states = self.ram.terminal_states

@@ -44,7 +44,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, cast, runtime_checkable
 
 import gymnasium as gym
 import numpy as np
@@ -52,6 +52,9 @@ import numpy as np
 from ramrl import _validate as v
 from ramrl.errors import InvalidActionError, ShapeError, StateError, ValidationError
 from ramrl.ram import RAM, to_mdp
+
+if TYPE_CHECKING:
+    from ramrl.mdp import MDP
 
 __all__ = [
     "ACTIONS",
@@ -79,8 +82,10 @@ __all__ = [
 #: Action indices and names (the paper's three actions).
 ACTIONS: tuple[str, ...] = ("turn-left", "turn-right", "forward")
 TURN_LEFT, TURN_RIGHT, FORWARD = 0, 1, 2
-#: Surface indices (also the RAM's first two types).
-WOOD, CLOTH = 0, 1
+#: Surface index of wood (also the RAM's type 0).
+WOOD = 0
+#: Surface index of cloth (also the RAM's type 1).
+CLOTH = 1
 SURFACES: tuple[str, ...] = ("wood", "cloth")
 #: RAM type indices: the two surfaces, then the terminal types.
 BOUNDARY, GOAL = 2, 3
@@ -487,7 +492,7 @@ class OutcomeGrid:
 
     cells: np.ndarray
     motion: np.ndarray
-    lookup: dict[tuple[int, int, int], int]
+    lookup: dict[tuple[int, ...], int]
 
     @staticmethod
     def grid_index(motion: np.ndarray) -> np.ndarray:
@@ -654,7 +659,9 @@ def _resolution(value: Sequence[int]) -> tuple[int, int, int]:
         raise ValidationError(f"resolution must be (nx, ny, n_heading), got {value!r}") from None
     if len(items) != 3:
         raise ShapeError(f"resolution must be (nx, ny, n_heading), got {value!r}")
-    return tuple(v.positive_int(f"resolution[{i}]", r) for i, r in enumerate(items))  # type: ignore[return-value]
+    # cast: len(items) == 3 was checked above.
+    return cast("tuple[int, int, int]",
+                tuple(v.positive_int(f"resolution[{i}]", r) for i, r in enumerate(items)))
 
 
 class RobotNavigationEnv(gym.Env):
@@ -754,7 +761,7 @@ class RobotNavigationEnv(gym.Env):
             raise ValidationError(f"the goal disk {self.room.goal} contains no cell centre at "
                                   f"resolution {self.resolution}")
         self._ram: RAM | None = None
-        self._mdp = None
+        self._mdp: MDP | None = None
         self._build_model()
         self._pose: np.ndarray | None = None
         self._state: int | None = None
@@ -828,7 +835,9 @@ class RobotNavigationEnv(gym.Env):
         reward = np.array([[STEP_REWARD] * 3, [STEP_REWARD] * 3, [BOUNDARY_REWARD] * 3,
                            [GOAL_REWARD] * 3])
         self._ram = RAM(kappa=kappa, t=t, eta=eta, reward=reward,
-                        terminal=[False, False, True, True], action_names=ACTIONS,
+                        # RAM.__post_init__ validates any bool sequence into the array field
+                        terminal=[False, False, True, True],  # type: ignore[arg-type]
+                        action_names=ACTIONS,
                         type_names=TYPES, outcome_names=self.outcomes.names())
 
     @property
@@ -843,7 +852,7 @@ class RobotNavigationEnv(gym.Env):
         return self.ram.with_t(None)
 
     @property
-    def mdp(self):
+    def mdp(self) -> MDP:
         """``to_mdp(self.ram)``, built on first use."""
         if self._mdp is None:
             self._mdp = to_mdp(self.ram)

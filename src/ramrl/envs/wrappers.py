@@ -27,7 +27,7 @@ checks that it agrees with the rewards the env pays.
 from __future__ import annotations
 
 from functools import cached_property
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -118,6 +118,8 @@ class RAMWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             if not isinstance(space, spaces.Discrete) or int(space.start) != 0:
                 raise ValidationError(f"RAMWrapper needs {what} = Discrete(n) starting at "
                                       f"0, got {space}")
+        # cast: the loop above raised unless both spaces are Discrete.
+        obs, act = cast(spaces.Discrete, obs), cast(spaces.Discrete, act)
         if int(obs.n) != ram.n_states:
             raise ValidationError(f"the RAM has {ram.n_states} states but observation_space "
                                   f"is {obs}")
@@ -127,7 +129,8 @@ class RAMWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.ram: RAM = ram
         self._state: int | None = None
         if expose_on_unwrapped and not hasattr(env.unwrapped, "ram"):
-            env.unwrapped.ram = ram
+            # ramrl's attribute, set on a foreign env: not in gym.Env's type.
+            env.unwrapped.ram = ram  # type: ignore[attr-defined]
 
     @cached_property
     def mdp(self) -> MDP:

@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import os
 import tempfile
-from collections.abc import Callable
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -21,9 +21,13 @@ from ramrl.errors import CheckpointError, ValidationError
 __all__ = ["check_agent"]
 
 
-def _rollout(env: gym.Env, agent: Any, steps: int, env_seed: int | None,
-             obs: int | None = None) -> tuple[list[tuple], int]:
-    """Run ``steps`` steps (resetting after each episode); return the trace and last obs."""
+def _rollout(env: gym.Env[Any, Any], agent: Any, steps: int, env_seed: int | None,
+             obs: Any = None) -> tuple[list[tuple[int, int, float, int]], Any]:
+    """Run ``steps`` steps (resetting after each episode); return the trace and last obs.
+
+    ``obs`` (the env's current observation, a Discrete state) is needed when ``env_seed`` is
+    ``None``; it is typed ``Any`` like the observations of a ``gym.Env[Any, Any]``.
+    """
     out = []
     if env_seed is not None:
         obs, _ = env.reset(seed=env_seed)
@@ -40,7 +44,8 @@ def _rollout(env: gym.Env, agent: Any, steps: int, env_seed: int | None,
     return out, obs
 
 
-def _equal_states(a: dict, b: dict, skip: tuple[str, ...] = ("plan_seconds",)) -> bool:
+def _equal_states(a: Mapping[str, Any], b: Mapping[str, Any],
+                  skip: tuple[str, ...] = ("plan_seconds",)) -> bool:
     if set(a) != set(b):
         return False
     for key in a:
@@ -55,7 +60,7 @@ def _equal_states(a: dict, b: dict, skip: tuple[str, ...] = ("plan_seconds",)) -
     return True
 
 
-def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env], *,
+def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env[Any, Any]], *,
                 steps: int = 300) -> None:
     """Check that a learner meets the ramrl agent contract.
 
@@ -102,11 +107,11 @@ def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env
         data = open(path, "rb").read()
         for name, blob in (("truncated", data[: len(data) // 2]), ("random bytes",
                            np.random.default_rng(0).bytes(len(data))), ("empty", b"")):
-            bad = os.path.join(tmp, f"{name.replace(' ', '_')}.npz")
-            with open(bad, "wb") as f:
+            bad_path = os.path.join(tmp, f"{name.replace(' ', '_')}.npz")
+            with open(bad_path, "wb") as f:
                 f.write(blob)
             try:
-                make_agent(0).load(bad)
+                make_agent(0).load(bad_path)
             except CheckpointError:
                 pass
             else:
@@ -134,14 +139,15 @@ def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env
     agent = make_agent(0)
     obs, _ = env.reset(seed=0)
     agent.begin_episode(obs)
-    n_actions = int(env.action_space.n)
+    # cast: the contract (see make_env) is Discrete spaces, so ``.n`` exists.
+    n_actions = int(cast(gym.spaces.Discrete, env.action_space).n)
     for bad in (n_actions, -1, 1.5, None, "a", True):
         try:
             agent.observe(obs, bad, -1.0, obs, False, False, {"outcome": 0})
         except ValidationError:
             continue
         raise CheckFailed(f"observe accepted the action {bad!r}")
-    for bad in (int(env.observation_space.n), -1, None):
+    for bad in (int(cast(gym.spaces.Discrete, env.observation_space).n), -1, None):
         try:
             agent.act(bad)
         except ValidationError:
@@ -155,7 +161,8 @@ def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env
         raise CheckFailed(f"observe accepted the reward {bad!r}")
 
 
-def _replay(env: gym.Env, trace: list[tuple], seed: int) -> None:
+def _replay(env: gym.Env[Any, Any], trace: list[tuple[int, int, float, int]],
+            seed: int) -> None:
     env.reset(seed=seed)
     for _s, a, _r, s2 in trace:
         obs2, _, term, trunc, _ = env.step(a)

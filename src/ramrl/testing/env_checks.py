@@ -16,7 +16,7 @@ from __future__ import annotations
 import copy
 import pickle
 import warnings
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -176,7 +176,8 @@ def _check_model(env: gym.Env, ram: RAM) -> MDP:
 
 def _unique_outcome(ram: RAM, s: int, a: int, s2: int) -> tuple[int, int]:
     """(the unique explaining outcome or -1, number of candidates)."""
-    match = (ram.eta[s] == s2) & (ram.t[ram.kappa[s], a] > 0)
+    t = cast(np.ndarray, ram.t)  # cast: _ram_of rejected a RAM with t = None
+    match = (ram.eta[s] == s2) & (t[ram.kappa[s], a] > 0)
     cands = np.flatnonzero(match)
     return (int(cands[0]) if cands.size == 1 else -1), int(cands.size)
 
@@ -229,9 +230,10 @@ def _check_dynamics(env: gym.Env, ram: RAM, mdp: MDP, seed: int, n_steps: int,
     # Chi-square tests against t (per type, action) and P (per state, action).
     tests: list[tuple[str, float]] = []
     live_types = ~ram.terminal
+    t = cast(np.ndarray, ram.t)  # cast: _ram_of rejected a RAM with t = None
     for c in np.flatnonzero(live_types) if exact else ():
         for a in range(m):
-            _chi_square(outcome_counts[c, a], ram.t[c, a], f"t[type {c}, action {a}]", tests)
+            _chi_square(outcome_counts[c, a], t[c, a], f"t[type {c}, action {a}]", tests)
     uniq, counts = np.unique(keys, return_counts=True)
     pairs = uniq // n
     stochastic = bool(np.any(np.bincount(np.unique(pairs, return_inverse=True)[1]) > 1))
@@ -306,7 +308,9 @@ def _rollout(env: gym.Env, actions: np.ndarray, reset_seed: int | None) -> list[
 
 
 def _check_determinism(env: gym.Env, seed: int, other_seed: int, stochastic: bool) -> None:
-    actions = np.random.default_rng(seed).integers(env.action_space.n, size=300)
+    # cast: _ram_of checked that the action space is Discrete.
+    n_actions = cast(gym.spaces.Discrete, env.action_space).n
+    actions = np.random.default_rng(seed).integers(n_actions, size=300)
     first = _rollout(copy.deepcopy(env), actions, seed)
     second = _rollout(copy.deepcopy(env), actions, seed)
     if not data_equivalence(first, second, exact=True):
@@ -319,7 +323,9 @@ def _check_determinism(env: gym.Env, seed: int, other_seed: int, stochastic: boo
 
 
 def _check_pickle(env: gym.Env, seed: int) -> None:
-    actions = np.random.default_rng(seed + 1).integers(env.action_space.n, size=105)
+    # cast: _ram_of checked that the action space is Discrete.
+    n_actions = cast(gym.spaces.Discrete, env.action_space).n
+    actions = np.random.default_rng(seed + 1).integers(n_actions, size=105)
     _rollout(env, actions[:5], seed)
     try:
         clone = pickle.loads(pickle.dumps(env))
