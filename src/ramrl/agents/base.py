@@ -343,7 +343,8 @@ class AgentBase:
         members = {_META: np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
                    **{_PARAM_PREFIX + k: v for k, v in model_arrays.items()}, **arrays}
         buf = io.BytesIO()
-        np.savez(buf, **members)
+        # numpy's stub types **kwds as if they could be allow_pickle (a bool)
+        np.savez(buf, **members)  # type: ignore[arg-type]
         path = Path(path)
         fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.",
                                    suffix=".tmp")
@@ -436,7 +437,10 @@ def _read_archive(path: str | os.PathLike, agent: AgentBase | None,
     archive really stores: members must be stored uncompressed and their headers must
     account for exactly their size.
     """
-    cls = cls if cls is not None else type(agent)
+    if cls is None:
+        if agent is None:
+            raise TypeError("_read_archive needs an agent or an agent class")
+        cls = type(agent)
     fail = _failer(str(path))
     try:
         size = os.path.getsize(path)

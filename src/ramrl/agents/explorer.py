@@ -419,7 +419,8 @@ class KappaOnlyRmax(AgentBase):
         self.steps_ += 1
         # Nothing the plan depends on changed: a seen eta entry, a known pair whose
         # empirical distribution stayed the same (always so in a deterministic lock).
-        t_changed = was_known and not np.array_equal(old_t, self.counts_[c, a] / self.z_[c, a])
+        t_changed = (old_t is not None
+                     and not np.array_equal(old_t, self.counts_[c, a] / self.z_[c, a]))
         if not (new_eta or not was_known or t_changed):
             return
         t_hat = self._t_hat()

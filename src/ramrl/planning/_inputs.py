@@ -6,6 +6,7 @@ shared by policy iteration and policy evaluation.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TypeVar
 
 import numpy as np
 import scipy.sparse as sp
@@ -16,6 +17,8 @@ from ramrl.errors import ProbabilityError, ValidationError
 from ramrl.mdp import MDP
 from ramrl.planning.kernels import make_proper, repair_proper
 from ramrl.ram import RAM
+
+_Choice = TypeVar("_Choice")
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,11 +90,12 @@ def _check_common(gamma: float, tol: float | None = None) -> float:
     return gamma
 
 
-def _check_choice(name: str, value: object, choices: tuple[str, ...]) -> str:
+def _check_choice(name: str, value: _Choice, choices: tuple[str, ...]) -> _Choice:
+    """``value`` if it is one of ``choices`` (typed as given, e.g. a ``Literal``)."""
     if value not in choices:
         raise ValidationError(f"{name} must be one of {', '.join(map(repr, choices))}, "
                               f"got {value!r}")
-    return str(value)
+    return value
 
 
 def _flat_parts(mdp: MDP, known: np.ndarray | None, r_max: float | None):

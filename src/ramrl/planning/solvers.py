@@ -354,7 +354,8 @@ def policy_iteration(model: RAM | MDP, *, gamma: float = 1.0,
     while iters < max_iter:
         iters += 1
         if gamma == 1.0:
-            trapped = make_proper(policy, *succ, term, m)
+            # numba's Dispatcher stub does not see through *succ
+            trapped = make_proper(policy, *succ, term, m)  # type: ignore[call-arg]
         P_pi, r_pi = matrix(policy)
         fixed = term | trapped | ~fixed_known[np.arange(n), policy]
         V = _solve_linear(P_pi, r_pi, fixed, gamma)
