@@ -45,6 +45,32 @@ def test_check_agent_contract(kind):
     check_agent(agents_for(env)[kind], small_env, steps=200)
 
 
+class _NoProtocol(QLearning):
+    """Breaks the protocol: acts without an open episode."""
+
+    def act(self, obs):
+        return self._act(obs)
+
+
+class _LeakyObserve(QLearning):
+    """Breaks atomicity: counts a step before it validates the transition."""
+
+    def observe(self, obs, action, reward, next_obs, terminated, truncated, info=None):
+        self._require_episode("observe")
+        self.steps_ += 1
+        self._observe(obs, action, reward, next_obs, terminated, truncated, info)
+
+
+@pytest.mark.parametrize("cls, message", [
+    (_NoProtocol, "before begin_episode"),
+    (_LeakyObserve, r"a failed observe\(\) changed"),
+])
+def test_check_agent_catches_protocol_and_atomicity_violations(cls, message):
+    ram = small_env().unwrapped.ram
+    with pytest.raises(ramrl.errors.CheckFailure, match=message):
+        check_agent(lambda seed: cls.from_ram(ram, alpha=0.1, seed=seed), small_env, steps=50)
+
+
 def _trace(env, agent, steps, seed):
     obs, _ = env.reset(seed=seed)
     agent.begin_episode(obs)

@@ -7,6 +7,7 @@ Like scikit-learn's ``check_estimator``: any learner that claims the protocol of
 
 from __future__ import annotations
 
+import contextlib
 import os
 import tempfile
 from collections.abc import Callable, Mapping
@@ -16,7 +17,7 @@ import gymnasium as gym
 import numpy as np
 
 from ramrl.errors import CheckFailure as CheckFailed
-from ramrl.errors import CheckpointError, ValidationError
+from ramrl.errors import CheckpointError, StateError, ValidationError
 
 __all__ = ["check_agent"]
 
@@ -73,7 +74,9 @@ def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env
     continue equals the uninterrupted run (RNG state included); ``load_state_dict`` rejects
     unknown / missing keys and wrong shapes; ``load`` rejects truncated files, random bytes,
     a future version and another agent class's checkpoint; out-of-range and wrongly typed
-    actions and states raise; NaN and infinite rewards raise.
+    actions and states raise; NaN and infinite rewards raise; ``act`` / ``observe`` before
+    ``begin_episode`` or after a terminated step raise ``StateError``; a failed ``observe``
+    or ``load`` leaves the agent exactly as it was.
 
     Raises:
         CheckFailed: naming the property that failed.
@@ -110,12 +113,16 @@ def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env
             bad_path = os.path.join(tmp, f"{name.replace(' ', '_')}.npz")
             with open(bad_path, "wb") as f:
                 f.write(blob)
+            target = make_agent(0)
+            before = target.state_dict()
             try:
-                make_agent(0).load(bad_path)
+                target.load(bad_path)
             except CheckpointError:
                 pass
             else:
                 raise CheckFailed(f"loading a {name} checkpoint did not raise CheckpointError")
+            if not _equal_states(before, target.state_dict(), skip=()):
+                raise CheckFailed(f"a failed load of a {name} checkpoint changed the agent")
     state = straight.state_dict()
     for label, broken in (("an unknown key", {**state, "bogus": 1}),
                           ("a missing key", {k: v for k, v in state.items() if k != "rng"})):
@@ -159,6 +166,34 @@ def check_agent(make_agent: Callable[[int], Any], make_env: Callable[[], gym.Env
         except ValidationError:
             continue
         raise CheckFailed(f"observe accepted the reward {bad!r}")
+    # 5. Protocol order, and a failed call changes nothing.
+    fresh = make_agent(0)
+    obs, _ = env.reset(seed=0)
+    for label, call in (("act", lambda: fresh.act(obs)),
+                        ("observe", lambda: fresh.observe(obs, 0, -1.0, obs, False, False,
+                                                          {"outcome": 0}))):
+        try:
+            call()
+        except StateError:
+            pass
+        else:
+            raise CheckFailed(f"{label}() before begin_episode() did not raise StateError")
+    fresh.begin_episode(obs)
+    before = fresh.state_dict()
+    for bad in (n_actions, -1, None, "a"):
+        with contextlib.suppress(ValidationError):
+            fresh.observe(obs, bad, -1.0, obs, False, False, {"outcome": 0})
+    if not _equal_states(before, fresh.state_dict(), skip=()):
+        raise CheckFailed("a failed observe() changed the agent's state")
+    a = fresh.act(obs)
+    obs2, r, _term, _trunc, info = env.step(a)
+    fresh.observe(obs, a, r, obs2, True, False, info)
+    try:
+        fresh.act(obs2)
+    except StateError:
+        pass
+    else:
+        raise CheckFailed("act() after a terminated step did not raise StateError")
 
 
 def _replay(env: gym.Env[Any, Any], trace: list[tuple[int, int, float, int]],
