@@ -46,9 +46,12 @@ import tomllib
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 from ramrl.errors import ConfigError
+
+if TYPE_CHECKING:
+    from _typeshed import DataclassInstance
 
 __all__ = [
     "DEFAULT_UNIT_FN",
@@ -417,16 +420,20 @@ def config_from_dict(data: Mapping[str, Any], source: str = "<dict>",
     return _build(SweepConfig, top, "", check, _check_sweep)
 
 
-def _default(f: dataclasses.Field) -> Any:
+#: One of the config dataclasses (EnvConfig, AgentConfig, SweepConfig).
+_C = TypeVar("_C", bound="DataclassInstance")
+
+
+def _default(f: dataclasses.Field[Any]) -> Any:
     if f.default is not dataclasses.MISSING:
         return f.default
-    if f.default_factory is not dataclasses.MISSING:  # type: ignore[misc]
-        return f.default_factory()  # type: ignore[misc]
+    if f.default_factory is not dataclasses.MISSING:
+        return f.default_factory()
     return None
 
 
-def _build(cls: type, data: Mapping[str, Any], prefix: str, check: Callable[[Problem], None],
-           checker: Callable[[Any, str], Problem]) -> Any:
+def _build(cls: type[_C], data: Mapping[str, Any], prefix: str, check: Callable[[Problem], None],
+           checker: Callable[[Any, str], Problem]) -> _C:
     # Validate with full key paths (e.g. agents[2].episodes) before the constructor runs.
     candidate = cls.__new__(cls)
     for f in dataclasses.fields(cls):

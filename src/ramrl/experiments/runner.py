@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numba
@@ -38,10 +38,14 @@ from ramrl.errors import ConfigError, ValidationError
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL
 from ramrl.ram import RAM
 
+if TYPE_CHECKING:
+    from ramrl.envs.gridworld import GridWorldEnv
+
 __all__ = ["AGENT_KINDS", "make_agent", "policy_value", "run_episodes"]
 
 #: Agent kinds an experiment config can name, and the classes they build.
-AGENT_KINDS = {"ram-rmax": RAMRmax, "rmax": Rmax, "q-learning": QLearning}
+AGENT_KINDS: dict[str, type[RAMRmax] | type[QLearning]] = {
+    "ram-rmax": RAMRmax, "rmax": Rmax, "q-learning": QLearning}
 
 
 def make_agent(kind: str, ram: RAM, params: dict[str, Any], seed: Any):
@@ -331,8 +335,13 @@ def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | Non
         agent.begin_episode(obs)
         if compiled:
             ret, steps, last = _compiled_episode(base, agent, int(obs), cap)
-            terminated = bool(base.ram.terminal_states[last])
-            base.state = int(last)
+            # The compiled loop updates the agent's arrays itself; the episode it ran has
+            # ended (terminal or cap), so the agent's protocol state says so too.
+            agent._episode_open = False
+            # cast: _can_compile found a compiled_model, which only a GridWorldEnv has.
+            grid = cast("GridWorldEnv", base)
+            terminated = bool(grid.ram.terminal_states[last])
+            grid.state = int(last)
             truncated = not terminated
         else:
             ret, steps, terminated, truncated, last = 0.0, 0, False, False, obs
@@ -340,7 +349,8 @@ def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | Non
                 action = agent.act(obs)
                 next_obs, reward, terminated, truncated, info = env.step(action)
                 agent.observe(obs, action, reward, next_obs, terminated, truncated, info)
-                ret += reward
+                # Gymnasium types rewards SupportsFloat; a ramrl env's are floats.
+                ret += reward  # type: ignore[operator]
                 steps += 1
                 obs = last = next_obs
                 if steps >= cap and not terminated:
@@ -362,7 +372,9 @@ def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | Non
 
 
 def _compiled_episode(base: Any, agent: Any, s: int, cap: int) -> tuple[float, int, int]:
-    kappa, eta, cum_t, step_reward, entry_value, term = compiled_model(base)
+    # cast: only called when _can_compile found the compiled model.
+    kappa, eta, cum_t, step_reward, entry_value, term = cast(
+        "tuple[np.ndarray, ...]", compiled_model(base))
     rng = base.np_random
     if isinstance(agent, QLearning):
         ret, steps, last = _episode_q(s, cap, rng, kappa, eta, cum_t, step_reward,

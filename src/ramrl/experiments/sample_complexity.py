@@ -89,7 +89,10 @@ def count_non_eps_optimal_steps(env: gym.Env, agent: Agent, *, epsilon: float,
                 here += 1
                 last = steps
             next_obs, reward, terminated, truncated, info = env.step(action)
-            agent.observe(obs, action, reward, next_obs, terminated, truncated, info)
+            # Gymnasium types rewards SupportsFloat, Agent.observe takes a float; a ramrl
+            # env's rewards are floats (and the agent validates the value).
+            agent.observe(obs, action, reward,  # type: ignore[arg-type]
+                          next_obs, terminated, truncated, info)
             obs, done = next_obs, bool(terminated or truncated)
         per_episode.append(here)
         if out_of_budget:

@@ -43,7 +43,7 @@ import secrets
 import socket
 import subprocess
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
@@ -65,6 +65,7 @@ from ramrl.experiments.seeding import seed_manifest
 try:  # POSIX only; without it, claims rely on O_EXCL alone.
     import fcntl
 except ImportError:  # pragma: no cover - Windows
+    # No fcntl on Windows: the module name becomes None and lock() checks for it.
     fcntl = None  # type: ignore[assignment]
 
 __all__ = [
@@ -276,6 +277,7 @@ def git_info() -> dict[str, Any]:
 
 def machine_info() -> dict[str, Any]:
     """Platform, Python, host name and CPU counts."""
+    usable: int | None
     try:
         usable = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # pragma: no cover - not Linux
@@ -286,7 +288,7 @@ def machine_info() -> dict[str, Any]:
             "usable_cpus": usable}
 
 
-def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+def config_differences(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
     """Readable differences between two config dicts, e.g. ``agents[rmax].params.M: 5 -> 6``.
 
     Agents are matched by id, not position.
@@ -319,7 +321,7 @@ def config_differences(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
     return diffs
 
 
-def _extension_only(old: dict[str, Any], new: dict[str, Any]) -> list[str]:
+def _extension_only(old: Mapping[str, Any], new: Mapping[str, Any]) -> list[str]:
     """Differences that ``extend=True`` does not allow (anything but more experiments/agents)."""
     bad = []
     for diff in config_differences(old, new):
@@ -491,7 +493,9 @@ class ResultsDir:
                         f"another folder, or fresh=True (--fresh) to move it aside")
                 action = "create"
             else:
-                old = manifest.get("config")
+                # JSON of unknown shape until config_from_dict has read it (it raises
+                # ConfigError, TypeError or AttributeError for a non-table).
+                old: Any = manifest.get("config")
                 try:
                     config_from_dict(old, source=str(self.manifest_path))
                 except (ConfigError, TypeError, AttributeError) as exc:
