@@ -189,6 +189,8 @@ def test_compiled_loop_equals_gymnasium_loop():
             out.append(([{k: v for k, v in r.items() if k != "wall_time"} for r in rows],
                         agent.Q_.copy(), agent.rng_.bit_generator.state,
                         env.unwrapped.np_random.bit_generator.state))
+            with pytest.raises(ramrl.errors.StateError):   # both loops end the episode
+                agent.act(0)
         nan_free = [[{k: ("nan" if v != v else v) for k, v in r.items()} for r in rows]
                     for rows, *_ in out]
         assert nan_free[0] == nan_free[1], kind
