@@ -8,7 +8,7 @@ with exit code 1, never a traceback.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, cast
 
 import click
 
@@ -31,7 +31,8 @@ def clean_errors(invoke: Any, ctx: click.Context) -> Any:
     try:
         return invoke(ctx)
     except (RamrlError, OSError) as exc:
-        raise _as_click_error(exc) from None  # type: ignore[misc]
+        # cast: for a RamrlError or an OSError, _as_click_error never returns None.
+        raise cast(click.ClickException, _as_click_error(exc)) from None
 
 
 class RamrlCommand(click.Command):

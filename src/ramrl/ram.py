@@ -36,7 +36,7 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -300,7 +300,7 @@ def size_formulas(n: int, m: int, k: int, l: int, h: int, bits: float) -> dict[s
     }
 
 
-def representation_size(model: RAM | MDP, bits: float = 32) -> dict[str, object]:
+def representation_size(model: RAM | MDP, bits: float = 32) -> dict[str, Any]:
     """Representation sizes of a model: the paper's formulas and the bytes actually held.
 
     For a RAM, k and l are its own; for an MDP, the RAM size is that of ``from_mdp(model)``
@@ -348,7 +348,7 @@ def representation_size(model: RAM | MDP, bits: float = 32) -> dict[str, object]
         nnz = ((eta[:, 1:] != eta[:, :-1]) & (eta[:, 1:] >= 0)).sum(axis=1) + (eta[:, 0] >= 0)
     h = int(nnz.max()) if nnz.size else 1
     n, m, k, l = ram.n_states, ram.n_actions, ram.n_types, ram.n_outcomes
-    sizes: dict[str, object] = dict(size_formulas(n, m, k, l, h, bits))
+    sizes: dict[str, Any] = dict(size_formulas(n, m, k, l, h, bits))
     sizes["params"] = {"n": n, "m": m, "k": k, "l": l, "h": h, "B": bits}
     ram_bytes = sum(a.nbytes for a in (ram.kappa, ram.t, ram.eta, ram.reward, ram.terminal)
                     if a is not None)

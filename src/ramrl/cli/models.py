@@ -17,7 +17,7 @@ SPEC is a registered Gymnasium id (``ramrl/MarbleMaze-v0``), a shipped layout na
 from __future__ import annotations
 
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import click
 import numpy as np
@@ -26,6 +26,9 @@ from ramrl.cli._base import RamrlCommand, echo_json, json_number
 from ramrl.planning import evaluate_policy
 from ramrl.planning import solve as solve_model
 from ramrl.ram import RAM, representation_size, size_formulas
+
+if TYPE_CHECKING:
+    from ramrl.envs import Layout
 
 __all__ = ["show", "size", "solve"]
 
@@ -41,7 +44,8 @@ class _Model:
 
         obj = model_from_spec(spec)
         self.spec = spec
-        self.layout = obj if isinstance(obj, Layout) else getattr(obj, "layout", None)
+        self.layout: Layout | None = (obj if isinstance(obj, Layout)
+                                      else getattr(obj, "layout", None))
         self.ram: RAM = obj.ram
         self.name = self.layout.name if self.layout is not None else spec
         start = getattr(obj, "start_state", None)
@@ -141,7 +145,7 @@ def size(spec: str, bits: float, as_json: bool) -> None:
 
 # -- solve ---------------------------------------------------------------------------------
 def _policy_grid(model: _Model, policy: np.ndarray) -> list[str]:
-    layout = model.layout
+    layout = cast("Layout", model.layout)  # cast: called only when model.layout is not None
     lines = []
     for r in range(layout.rows):
         row = []
