@@ -68,7 +68,7 @@ __all__ = [
 ]
 
 #: The three constructions.
-VARIANTS: tuple[str, ...] = ("eta-known", "kappa-known", "both-known")
+VARIANTS: tuple[Variant, ...] = ("eta-known", "kappa-known", "both-known")
 #: Type names, indices 0..2.
 TYPE_NAMES: tuple[str, ...] = ("W", "B", "G")
 #: Outcome names, indices 0..2.
@@ -224,8 +224,8 @@ class CombinationLockEnv(gym.Env[int, int]):
         self.render_mode = render_mode
         # The ignores: Discrete is typed Space[np.int64], the observations and actions of
         # gym.Env[int, int] are Python ints (which Discrete contains).
-        self.observation_space = spaces.Discrete(self.n)  # type: ignore[assignment]
-        self.action_space = spaces.Discrete(self.m)  # type: ignore[assignment]
+        self.observation_space = spaces.Discrete(self.n)  # type: ignore[assignment]  # int obs
+        self.action_space = spaces.Discrete(self.m)  # type: ignore[assignment]  # int actions
         self.start_state, self.goal_state = 0, self.n - 1
         self.state: int | None = None
         # Deterministic tables for the step: outcome of (s, a) and its next state.

@@ -41,7 +41,7 @@ from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import click
 import numpy as np
@@ -83,7 +83,7 @@ class RobotUnit:
 
     agent: str
     M: int
-    resolution: tuple[int, int, int]
+    resolution: tuple[int, ...]  # three ints; RobotNavigationEnv checks the length
     experiment: int
     runs: int = 50
     root_seed: int = 2007
@@ -233,11 +233,13 @@ def _run_units(out_dir: str | os.PathLike, units: list[RobotUnit], config: dict[
                 if progress:
                     print(f"[{i + 1}/{len(todo)}] {u.name} "
                           f"({time.perf_counter() - start:.0f} s)", flush=True)
-    parts = [_load_unit(units_dir, u) for u in units]
-    if any(p is None for p in parts):
+    loaded = [_load_unit(units_dir, u) for u in units]
+    if any(p is None for p in loaded):
         raise ResultsError(f"some units in {units_dir} could not be read back")
-    episodes = pd.concat([p[0] for p in parts], ignore_index=True)  # type: ignore[index]
-    traj = pd.concat([p[1] for p in parts], ignore_index=True)      # type: ignore[index]
+    # cast: the check above raised if any unit is None.
+    parts = cast("list[tuple[pd.DataFrame, pd.DataFrame]]", loaded)
+    episodes = pd.concat([p[0] for p in parts], ignore_index=True)
+    traj = pd.concat([p[1] for p in parts], ignore_index=True)
     atomic_write_bytes(out / "episodes.parquet", episodes.to_parquet(index=False))
     atomic_write_bytes(out / "episodes.csv", episodes.to_csv(index=False).encode())
     atomic_write_bytes(out / "trajectories.parquet", traj.to_parquet(index=False))
@@ -270,7 +272,7 @@ def parse_resolution(text: str) -> tuple[int, int, int]:
         raise click.BadParameter(f"expected NXxNYxNH, e.g. 40x40x10, got {text!r}") from None
     if len(parts) != 3:
         raise click.BadParameter(f"expected NXxNYxNH, e.g. 40x40x10, got {text!r}")
-    return parts  # type: ignore[return-value]
+    return parts
 
 
 def report_claims(result: dict, strict: bool) -> None:

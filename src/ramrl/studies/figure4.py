@@ -18,7 +18,7 @@ import json
 import os
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import click
 import numpy as np
@@ -28,10 +28,13 @@ from ramrl._click import RamrlCommand
 from ramrl._json import jsonable
 from ramrl.experiments.config import AgentConfig, EnvConfig, SweepConfig
 
+if TYPE_CHECKING:
+    from ramrl.envs.gridworld import GridWorldEnv
+
 __all__ = ["PAPER", "command", "elbow", "figure4_config", "reproduce_figure4", "summarize"]
 
 #: What the paper reports (section "Grid-World Experiment"), printed beside our numbers.
-PAPER = {
+PAPER: dict[str, Any] = {
     "optimal_steps": 453,
     "elbow": {"ram-rmax": "between runs 50 and 60", "rmax": "between runs 260 and 270",
               "q-learning": "around run 2000"},
@@ -44,7 +47,7 @@ ENV_ID = "ramrl/MarbleMaze-v0"
 def figure4_config(*, experiments: int = 10, runs: int | None = None,
                    root_seed: int = 2007) -> SweepConfig:
     """The paper's protocol as a sweep config (``runs`` overrides every agent's count)."""
-    agents = (
+    agents: tuple[AgentConfig, ...] = (
         AgentConfig(id="ram-rmax", kind="ram-rmax", episodes=500,
                     params={"r_max": 1.0, "M": 5, "gamma": 1.0}),
         AgentConfig(id="rmax", kind="rmax", episodes=500,
@@ -74,7 +77,8 @@ def _optimum() -> dict[str, float]:
     from ramrl.planning import evaluate_policy, solve
 
     env = gym.make(ENV_ID)
-    ram, start = env.unwrapped.ram, env.unwrapped.start_state
+    base = cast("GridWorldEnv", env.unwrapped)  # cast: ENV_ID's entry point is GridWorldEnv
+    ram, start = base.ram, base.start_state
     plan = solve(ram, gamma=1.0)
     ev = evaluate_policy(ram, plan.policy)
     return {"v_star": float(plan.V[start]), "steps": float(ev.steps[start]),

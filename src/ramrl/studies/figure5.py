@@ -194,7 +194,7 @@ def plot_known_pairs(episodes: pd.DataFrame, ax) -> None:
 
 
 def plot_path(traj: pd.DataFrame, ax, *, agent: str = "ram-rmax", M: int = 4,
-              experiment: int = 0, resolution: tuple[int, int, int] = (40, 40, 10),
+              experiment: int = 0, resolution: Sequence[int] = (40, 40, 10),
               runs: tuple[int, ...] | None = None) -> None:
     """Figure 1: paths over the overhead camera image (runs 5.. faint, the last bold)."""
     from ramrl.envs.robot import RobotNavigationEnv
@@ -223,7 +223,7 @@ def plot_path(traj: pd.DataFrame, ax, *, agent: str = "ram-rmax", M: int = 4,
 
 
 def plot_figure5(episodes: pd.DataFrame, traj: pd.DataFrame, out_dir: str | os.PathLike, *,
-                 resolution: tuple[int, int, int] = (40, 40, 10)) -> list[str]:
+                 resolution: Sequence[int] = (40, 40, 10)) -> list[str]:
     """Write figure5.png, known_pairs.png and path.png (Figure 1) into ``out_dir``."""
     out = Path(out_dir)
     paths = []

@@ -58,7 +58,7 @@ from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal, cast
 
 import click
 import matplotlib
@@ -74,7 +74,13 @@ from ramrl._format import fmt_number  # noqa: E402
 from ramrl.agents import QLearning, RAMRmax, Rmax  # noqa: E402
 from ramrl.agents.explorer import Explorer, KappaOnlyRmax, eta_only_rmax  # noqa: E402
 from ramrl.bounds import lock_bounds  # noqa: E402
-from ramrl.envs.combination_lock import VARIANTS, CombinationLockEnv, LockKnowledge, knowledge  # noqa: E402
+from ramrl.envs.combination_lock import (  # noqa: E402
+    VARIANTS,
+    CombinationLockEnv,
+    LockKnowledge,
+    Variant,
+    knowledge,
+)
 from ramrl.errors import ResultsError, ValidationError  # noqa: E402
 from ramrl.experiments.seeding import agent_key  # noqa: E402
 
@@ -170,7 +176,7 @@ def make_lock_agent(agent: str, kn: LockKnowledge, seed: int | None):
     if missing:
         raise ValidationError(f"agent {agent!r} needs {' and '.join(needs[agent])}, but the "
                               f"{kn.variant!r} setting does not give {' or '.join(missing)}")
-    vi = "value-iteration"
+    vi: Literal["value-iteration"] = "value-iteration"
     if agent == "ram-rmax":
         return RAMRmax(kn.kappa, kn.eta, kn.type_reward, kn.type_terminal, r_max=kn.r_max,
                        M=1, gamma=1.0, seed=seed, outcome_source="info", planner=vi)
@@ -211,7 +217,7 @@ def steps_to_goal(env: CombinationLockEnv, agent, step_cap: int) -> tuple[int, b
 @dataclass(frozen=True)
 class _Run:
     agent: str
-    variant: str
+    variant: Variant
     n: int
     m: int
     seed: int
@@ -366,8 +372,11 @@ def run_lower_bounds(out_dir: str | os.PathLike,
     out = _check_out_dir(out_dir)
     ns = _ints("ns", ns, 3)
     ms = _ints("ms", ms, 2)
+    # The ignore: a bool ``seeds`` (an int to the type checker) reaches _ints, which cannot
+    # iterate it (TypeError); behaviour kept as it is (reported with issue 10, item 6).
     seed_list = (tuple(range(seeds)) if isinstance(seeds, int | np.integer)
-                 and not isinstance(seeds, bool) else _ints("seeds", seeds, 0))
+                 and not isinstance(seeds, bool)
+                 else _ints("seeds", seeds, 0))  # type: ignore[arg-type]  # a bool, see above
     if not seed_list:
         raise ValidationError("seeds must be >= 1")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
@@ -381,7 +390,8 @@ def run_lower_bounds(out_dir: str | os.PathLike,
         if variant not in VARIANTS:
             raise ValidationError(f"unknown variant {variant!r}; expected one of "
                                   f"{list(VARIANTS)}")
-    runs = [_Run(agent, variant, n, m, seed,
+    # cast: every variant was checked against VARIANTS above.
+    runs = [_Run(agent, cast(Variant, variant), n, m, seed,
                  default_step_cap(n, m) if step_cap is None else step_cap, root_seed)
             for agent, variant in learners for n in ns for m in ms for seed in seed_list]
     start = time.perf_counter()
@@ -537,6 +547,7 @@ def plot_constructions(path: str | os.PathLike, n: int = 8, m: int = 3, i_star: 
 
     for ax, variant in zip(axes, VARIANTS, strict=True):
         ram = lock_ram(n, m, variant, i_star, j_star)
+        t = cast(np.ndarray, ram.t)  # cast: lock_ram always builds t
         ax.set_xlim(-0.6, n - 0.4)
         ax.set_ylim(-1.75, 1.3)
         ax.set_aspect("equal")
@@ -558,7 +569,7 @@ def plot_constructions(path: str | os.PathLike, n: int = 8, m: int = 3, i_star: 
             else:
                 _arc(ax, s, f, 0.0, "solid", 0.0, "black")
             # E edges only where some action of the state's type gives E.
-            if (ram.t[ram.kappa[s], :, 1] > 0).any():
+            if (t[ram.kappa[s], :, 1] > 0).any():
                 color = "tab:red" if e == n - 1 else "tab:blue"
                 if e != s:
                     rad = bend(abs(e - s), 0.2, 0.1)
@@ -569,7 +580,7 @@ def plot_constructions(path: str | os.PathLike, n: int = 8, m: int = 3, i_star: 
                 _arc(ax, s, 0, 0.0, "dotted", bend(s, 0.25, 0.1), "0.4")
         rows = []
         for c in range(2):
-            outs = [OUTCOME_NAMES[int(np.argmax(ram.t[c, a]))] for a in range(m)]
+            outs = [OUTCOME_NAMES[int(np.argmax(t[c, a]))] for a in range(m)]
             rows.append(f"t({TYPE_NAMES[c]}, .) = " + ", ".join(
                 f"a{a}->{o}" for a, o in enumerate(outs)))
         ax.text(-0.5, -1.7, "   ".join(rows) + f"     (i* = {i_star}, j* = {j_star})",
