@@ -144,8 +144,9 @@ class MDP:
         if T.ndim != 3:
             raise ShapeError(f"T must have shape (n, m, n), got {T.shape}")
         n, m, _ = T.shape
-        # __post_init__ validates any bool sequence into the array field ``terminal``.
-        return cls(sp.csr_matrix(T.reshape(n * m, n)), R, terminal,  # type: ignore[arg-type]
+        # The ignore: __post_init__ validates any bool sequence into the array ``terminal``.
+        return cls(sp.csr_matrix(T.reshape(n * m, n)), R,
+                   terminal,  # type: ignore[arg-type]  # a Sequence[bool], see above
                    tuple(action_names) if action_names is not None else None)
 
     def __repr__(self) -> str:

@@ -103,8 +103,9 @@ class GridWorldEnv(gym.Env[int, int]):
         self.render_mode = render_mode
         # The ignores: Discrete is typed Space[np.int64], the observations and actions of
         # gym.Env[int, int] are Python ints (which Discrete contains).
-        self.observation_space = spaces.Discrete(self.ram.n_states)  # type: ignore[assignment]
-        self.action_space = spaces.Discrete(4)  # type: ignore[assignment]
+        self.observation_space = spaces.Discrete(  # type: ignore[assignment]  # int obs
+            self.ram.n_states)
+        self.action_space = spaces.Discrete(4)  # type: ignore[assignment]  # int actions
         self.start_state: int = self.layout.start_state
         self.state: int | None = None
         t = cast(np.ndarray, self.ram.t)  # cast: a layout's RAM always has t (layout_to_ram)

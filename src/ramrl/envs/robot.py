@@ -836,7 +836,7 @@ class RobotNavigationEnv(gym.Env):
                            [GOAL_REWARD] * 3])
         self._ram = RAM(kappa=kappa, t=t, eta=eta, reward=reward,
                         # RAM.__post_init__ validates any bool sequence into the array field
-                        terminal=[False, False, True, True],  # type: ignore[arg-type]
+                        terminal=[False, False, True, True],  # type: ignore[arg-type]  # list
                         action_names=ACTIONS,
                         type_names=TYPES, outcome_names=self.outcomes.names())
 

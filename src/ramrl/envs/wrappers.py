@@ -129,8 +129,7 @@ class RAMWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         self.ram: RAM = ram
         self._state: int | None = None
         if expose_on_unwrapped and not hasattr(env.unwrapped, "ram"):
-            # ramrl's attribute, set on a foreign env: not in gym.Env's type.
-            env.unwrapped.ram = ram  # type: ignore[attr-defined]
+            env.unwrapped.ram = ram  # type: ignore[attr-defined]  # ramrl's, on a foreign env
 
     @cached_property
     def mdp(self) -> MDP:

@@ -350,7 +350,7 @@ def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | Non
                 next_obs, reward, terminated, truncated, info = env.step(action)
                 agent.observe(obs, action, reward, next_obs, terminated, truncated, info)
                 # Gymnasium types rewards SupportsFloat; a ramrl env's are floats.
-                ret += reward  # type: ignore[operator]
+                ret += reward  # type: ignore[operator]  # SupportsFloat reward, see above
                 steps += 1
                 obs = last = next_obs
                 if steps >= cap and not terminated:

@@ -91,7 +91,7 @@ def count_non_eps_optimal_steps(env: gym.Env, agent: Agent, *, epsilon: float,
             next_obs, reward, terminated, truncated, info = env.step(action)
             # Gymnasium types rewards SupportsFloat, Agent.observe takes a float; a ramrl
             # env's rewards are floats (and the agent validates the value).
-            agent.observe(obs, action, reward,  # type: ignore[arg-type]
+            agent.observe(obs, action, reward,  # type: ignore[arg-type]  # see above
                           next_obs, terminated, truncated, info)
             obs, done = next_obs, bool(terminated or truncated)
         per_episode.append(here)

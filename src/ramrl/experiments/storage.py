@@ -65,8 +65,7 @@ from ramrl.experiments.seeding import seed_manifest
 try:  # POSIX only; without it, claims rely on O_EXCL alone.
     import fcntl
 except ImportError:  # pragma: no cover - Windows
-    # No fcntl on Windows: the module name becomes None and lock() checks for it.
-    fcntl = None  # type: ignore[assignment]
+    fcntl = None  # type: ignore[assignment]  # no fcntl on Windows; lock() checks for None
 
 __all__ = [
     "EPISODE_COLUMNS",
