@@ -120,6 +120,7 @@ nav:
           - ramrl.experiments: api/ramrl.experiments.md
           - ramrl.experiments.backends: api/ramrl.experiments.backends.md
           - ramrl.experiments.config: api/ramrl.experiments.config.md
+          - ramrl.experiments.preflight: api/ramrl.experiments.preflight.md
           - ramrl.experiments.runner: api/ramrl.experiments.runner.md
           - ramrl.experiments.sample_complexity: api/ramrl.experiments.sample_complexity.md
           - ramrl.experiments.seeding: api/ramrl.experiments.seeding.md

@@ -25,17 +25,28 @@ __all__ = ["plot", "run"]
 @click.option("--extend", is_flag=True)
 @click.option("--no-progress", is_flag=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
+@click.option("--trusted-only", is_flag=True,
+              help="Refuse a config that would import code other than ramrl's: a unit_fn "
+                   "that is not ramrl's own, an env.id that is not registered or has a "
+                   "'module:' prefix.")
 def run(config: str, out: str | None, workers: int | None, backend: str, address: str | None,
-        fresh: bool, extend: bool, no_progress: bool, as_json: bool) -> None:
-    """Run any experiment described by a TOML config (see docs/experiments.md)."""
+        fresh: bool, extend: bool, no_progress: bool, as_json: bool,
+        trusted_only: bool) -> None:
+    """Run any experiment described by a TOML config (see docs/experiments.md).
+
+    A config can import and call code (its unit_fn, an env.id 'module:Env-v0'): run configs
+    you trust, like scripts, or pass --trusted-only. The config is checked (agents and
+    environment built once) before any file is written.
+    """
     from ramrl.experiments.config import load_config
+    from ramrl.experiments.storage import results_path
     from ramrl.experiments.sweep import run_sweep
 
     cfg = load_config(config)
-    out_dir = Path(out or Path("results") / cfg.name)
+    out_dir = Path(out) if out else results_path(Path("results"), cfg.name, config=cfg)
     report = run_sweep(cfg, out_dir, workers=workers, backend=backend,
                        address=address or os.environ.get("RAY_ADDRESS"), fresh=fresh,
-                       extend=extend, progress=not no_progress)
+                       extend=extend, progress=not no_progress, trusted_only=trusted_only)
     data = {"out": str(out_dir), "done": len(report.done), "skipped": len(report.skipped),
             "failed": len(report.failed), "total": report.total}
     click.echo(json.dumps(data) if as_json else

@@ -10,6 +10,8 @@ pair is a *unit* (:class:`UnitSpec`), run by a pluggable unit function
   ``SeedSequence(root_seed, spawn_key=(experiment, agent_key))``.
 - :mod:`~ramrl.experiments.storage`: the results folder (atomic writes, completion markers,
   claims, quarantine, manifest) and :func:`load_episodes`.
+- :mod:`~ramrl.experiments.preflight`: :func:`check_runnable`, the check of a config
+  before any file is written (and ``--trusted-only``).
 - :mod:`~ramrl.experiments.backends`: :class:`LocalBackend` (inline or process pool) and
   :class:`RayBackend`.
 - :mod:`~ramrl.experiments.sweep`: :func:`run_sweep`, resumable and safe to run twice at once.
@@ -39,6 +41,7 @@ from ramrl.experiments.config import (
     resolve_unit_fn,
     unit_hash,
 )
+from ramrl.experiments.preflight import check_runnable
 from ramrl.experiments.seeding import (
     UnitSeeds,
     agent_key,
@@ -56,6 +59,7 @@ from ramrl.experiments.storage import (
     config_differences,
     load_episodes,
     load_results,
+    results_path,
     validate_unit_frame,
 )
 from ramrl.experiments.sweep import SweepReport, UnitFailure, run_sweep
@@ -81,6 +85,7 @@ __all__ = [
     "atomic_write_bytes",
     "atomic_write_json",
     "canonical_json",
+    "check_runnable",
     "config_differences",
     "config_from_dict",
     "config_hash",
@@ -93,6 +98,7 @@ __all__ = [
     "loads_config",
     "make_backend",
     "resolve_unit_fn",
+    "results_path",
     "run_sweep",
     "seed_manifest",
     "unit_hash",

@@ -49,9 +49,15 @@ __all__ = [
     "RayBackend",
     "UnitOutcome",
     "WorkerError",
+    "MAX_WORKERS",
+    "check_workers",
     "execute_unit",
     "make_backend",
+    "run_in_pool",
 ]
+
+#: The most worker processes any ramrl command starts (``--workers`` above it is refused).
+MAX_WORKERS = 1024
 
 #: ``sink(unit_key, episodes)``: ``episodes`` more episodes of unit ``(agent, experiment)`` done.
 ProgressSink = Callable[[tuple[str, int], int], None]
@@ -213,9 +219,8 @@ class LocalBackend:
 
     def __init__(self, workers: int | None = None, context: str = "spawn") -> None:
         if workers is None:
-            workers = os.cpu_count() or 1
-        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-            raise ValidationError(f"workers must be an integer >= 1, got {workers!r}")
+            workers = min(os.cpu_count() or 1, MAX_WORKERS)
+        workers = check_workers(workers)
         if context not in ("spawn", "forkserver"):
             raise ValidationError(f"context must be 'spawn' or 'forkserver', got {context!r}")
         self.workers = workers
@@ -246,8 +251,7 @@ class LocalBackend:
             yield _outcome(spec, execute_unit(spec, progress=callback))
 
     def _new_pool(self, ctx: Any, q: Any) -> ProcessPoolExecutor:
-        return ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
-                                   initializer=_init_worker, initargs=(q,))
+        return _process_pool(self.workers, ctx, q)
 
     def _run_pool(self, specs: Iterable[UnitSpec],
                   progress: ProgressSink | None) -> Iterator[UnitOutcome]:
@@ -304,6 +308,64 @@ class LocalBackend:
             if q is not None:
                 q.close()
                 q.cancel_join_thread()
+
+
+def check_workers(workers: object, name: str = "workers") -> int:
+    """``workers`` as an int in ``[1, MAX_WORKERS]``.
+
+    Raises:
+        ValidationError: not an integer, or out of range (the message names ``name``).
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or not (
+            1 <= workers <= MAX_WORKERS):
+        raise ValidationError(f"{name} must be an integer in [1, {MAX_WORKERS}], got "
+                              f"{workers!r}")
+    return int(workers)
+
+
+def _process_pool(workers: int, ctx: Any, q: Any = None) -> ProcessPoolExecutor:
+    """The engine's process pool: ``workers`` processes of start method ``ctx`` that ignore
+    SIGINT (the parent stops them) and send progress to ``q``."""
+    return ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_init_worker,
+                               initargs=(q,))
+
+
+def run_in_pool(fn: Callable[[Any], Any], items: Iterable[Any], workers: int, *,
+                context: str = "spawn") -> Iterator[tuple[Any, Any]]:
+    """Call ``fn(item)`` for every item on the engine's pool; yield ``(item, result)`` as
+    calls finish.
+
+    For work that is not a :class:`UnitSpec` (the robot studies' units): the same pool as
+    :class:`LocalBackend` (start method, SIGINT handling, termination on Ctrl-C or error),
+    with ``min(workers, len(items))`` processes, inline in this process when that is 1.
+    ``fn`` must be a top-level function (it is pickled to the workers).
+
+    Raises:
+        ValidationError: ``workers`` is not an integer in ``[1, MAX_WORKERS]``.
+        Exception: the first exception of a call, after the pool is stopped.
+    """
+    workers = check_workers(workers)
+    todo = list(items)
+    size = min(workers, len(todo))
+    if size <= 1:
+        for item in todo:
+            yield item, fn(item)
+        return
+    pool = _process_pool(size, multiprocessing.get_context(context))
+    clean = False
+    try:
+        futures = {pool.submit(fn, item): item for item in todo}
+        pending = set(futures)
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for future in done:
+                yield futures[future], future.result()
+        clean = True
+    finally:
+        if clean:
+            pool.shutdown(wait=True)
+        else:
+            _terminate_pool(pool)
 
 
 def _drain(q: Any, progress: ProgressSink | None) -> None:
@@ -446,7 +508,7 @@ def make_backend(backend: str | Backend = "local", *, workers: int | None = None
     as is.
 
     Raises:
-        ValidationError: an unknown name.
+        ValidationError: an unknown name, or ``workers`` not in ``[1, MAX_WORKERS]``.
     """
     if not isinstance(backend, str):
         if not callable(getattr(backend, "run", None)):
@@ -456,5 +518,5 @@ def make_backend(backend: str | Backend = "local", *, workers: int | None = None
     if backend == "local":
         return LocalBackend(workers)
     if backend == "ray":
-        return RayBackend(address, num_cpus=workers)
+        return RayBackend(address, num_cpus=None if workers is None else check_workers(workers))
     raise ValidationError(f"backend must be 'local' or 'ray', got {backend!r}")

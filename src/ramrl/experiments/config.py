@@ -60,6 +60,7 @@ __all__ = [
     "SweepConfig",
     "UnitSpec",
     "canonical_json",
+    "config_error",
     "config_from_dict",
     "config_hash",
     "config_to_dict",
@@ -417,7 +418,32 @@ def config_from_dict(data: Mapping[str, Any], source: str = "<dict>",
 
     top = dict(data)
     top["env"], top["agents"] = env, tuple(agents)
-    return _build(SweepConfig, top, "", check, _check_sweep)
+    config = _build(SweepConfig, top, "", check, _check_sweep)
+    # Not a field (so not part of the config's equality, dict or hash): where the config came
+    # from, so that later checks (config_error) can name the file and line of a key too.
+    object.__setattr__(config, "_origin", (source, lines))
+    return config
+
+
+def config_error(config: SweepConfig, key: str, message: str) -> ConfigError:
+    """A :class:`ConfigError` about ``key`` of ``config``, located like :func:`load_config`'s.
+
+    For a config read by :func:`load_config` the message starts with ``FILE, line N: key:``
+    (the line of the key, or of its closest parent table); for one built in code, with
+    ``key:``. The error carries ``source``, ``line`` and ``key`` attributes.
+
+    Args:
+        config: the config the key belongs to.
+        key: the key path, e.g. ``agents[1].params.M`` or ``env.id``.
+        message: what is wrong.
+    """
+    source, lines = getattr(config, "_origin", (None, {}))
+    line = _line_of(lines, key) if lines else None
+    where = (f"{source}" + (f", line {line}" if line is not None else "") + ": "
+             if source is not None else "")
+    err = ConfigError(f"{where}{key}: {message}")
+    err.source, err.line, err.key = source, line, key
+    return err
 
 
 #: One of the config dataclasses (EnvConfig, AgentConfig, SweepConfig).

@@ -55,6 +55,7 @@ from ramrl.errors import ConfigError, ResultsError, ValidationError
 from ramrl.experiments.config import (
     SweepConfig,
     UnitSpec,
+    config_error,
     config_from_dict,
     config_hash,
     config_to_dict,
@@ -76,6 +77,7 @@ __all__ = [
     "config_differences",
     "load_episodes",
     "load_results",
+    "results_path",
     "validate_unit_frame",
 ]
 
@@ -84,6 +86,8 @@ __all__ = [
 EPISODE_COLUMNS = ("agent", "experiment", "seed", "episode", "return", "steps", "outcome",
                    "known_pairs", "pairs", "policy_value", "wall_time")
 MARKER_FORMAT = 1
+#: The longest name :func:`results_path` accepts (bytes of UTF-8; most file systems: 255).
+MAX_NAME_BYTES = 200
 MANIFEST_FORMAT = 1
 _PACKAGES = ("ramrl", "numpy", "scipy", "pandas", "pyarrow", "gymnasium", "numba", "tqdm",
              "ray")
@@ -200,6 +204,45 @@ def _now() -> str:
 
 def _stamp() -> str:
     return _dt.datetime.now(_dt.UTC).strftime("%Y%m%dT%H%M%S%fZ")
+
+
+def results_path(root: str | Path, name: str, *, config: SweepConfig | None = None,
+                 key: str = "name") -> Path:
+    """``root / name``, for a ``name`` that is one plain folder name: the only way a name
+    from a config becomes a path.
+
+    Args:
+        root: the folder the result goes under (e.g. ``results``).
+        name: a config's name (or another user-given name).
+        config: the config it comes from, so the error names its file and line.
+        key: the key the name was read from, for the error.
+
+    Raises:
+        ConfigError: ``name`` is empty, ``.`` or ``..``, absolute, has a path separator, a
+            NUL or another control character, or is longer than :data:`MAX_NAME_BYTES`
+            bytes; the message names the key and the value.
+    """
+    problem = None
+    if not isinstance(name, str) or not name.strip():
+        problem = "expected a non-empty folder name"
+    elif name in (".", ".."):
+        problem = "must not be '.' or '..'"
+    elif any(ord(c) < 32 or ord(c) == 127 for c in name):
+        problem = "must not contain NUL or other control characters"
+    elif "/" in name or "\\" in name or os.sep in name or (os.altsep and os.altsep in name):
+        problem = "must be one folder name, without '/' or '\\' (no absolute or nested paths)"
+    elif Path(name).is_absolute() or Path(name).drive:
+        problem = "must not be an absolute path"
+    elif len(name.encode("utf-8", "surrogatepass")) > MAX_NAME_BYTES:
+        problem = f"must be at most {MAX_NAME_BYTES} bytes long"
+    if problem is not None:
+        message = f"{problem}, got {name!r}; it names the results folder under {root}"
+        if config is not None:
+            raise config_error(config, key, message)
+        err = ConfigError(f"{key}: {message}")
+        err.source, err.line, err.key = None, None, key
+        raise err
+    return Path(root) / name
 
 
 # --------------------------------------------------------------------------- unit frames
@@ -462,13 +505,8 @@ class ResultsDir:
             ResultsError: unwritable folder, config drift, a folder that is not a results
                 folder, or an unreadable manifest.
         """
-        if fresh and self.path.exists() and any(self.path.iterdir()):
-            aside = self.path.with_name(f"{self.path.name}.old-{_stamp()}")
-            try:
-                os.rename(self.path, aside)
-            except OSError as exc:
-                raise ResultsError(f"cannot move {self.path} aside to {aside}: "
-                                   f"{_describe_oserror(exc)}") from exc
+        if fresh and self.path.is_dir() and any(self.path.iterdir()):
+            self.move_aside()
         try:
             self.path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
@@ -519,10 +557,79 @@ class ResultsDir:
             self.config = config
             self.config_hash = config_hash(config)
             history.append({"action": action, "time": _now(), "config_hash": self.config_hash,
-                            "host": self._host, "pid": os.getpid(), "argv": list(sys.argv)})
+                            "host": self._host, "pid": os.getpid(),
+                            "start_time": _proc_start_time(os.getpid()),
+                            "argv": list(sys.argv)})
             self._write_manifest_locked(created=created, history=history, status="running")
         self.units_path.mkdir(exist_ok=True)
         return self
+
+    def move_aside(self) -> Path:
+        """Rename the folder to ``DIR.old-<time>`` (what ``--fresh`` does); nothing is deleted.
+
+        Only a ramrl results folder is moved: one whose ``manifest.json`` says ``"kind":
+        "ramrl-results"`` (or, for a manifest damaged beyond reading, one that also has the
+        ``units/`` folder). Never the current working directory or a folder that contains it,
+        and never while another live runner holds a unit of it.
+
+        Returns:
+            The new path of the old folder.
+
+        Raises:
+            ResultsError: the folder is not a results folder, is or contains the working
+                directory, is in use by another runner, or cannot be renamed.
+        """
+        where = self.path.resolve()
+        cwd = Path.cwd().resolve()
+        if where == cwd or where in cwd.parents:
+            raise ResultsError(f"refusing to move {self.path} aside (--fresh): it is the "
+                               f"current working directory or contains it; name a results "
+                               f"folder below it")
+        if not self._is_results_folder():
+            raise ResultsError(f"refusing to move {self.path} aside (--fresh): it is not a "
+                               f"ramrl results folder (no manifest.json with \"kind\": "
+                               f"\"ramrl-results\"); move or delete it yourself, or use "
+                               f"another --out folder")
+        with self.lock():
+            holder = self._live_holder()
+            if holder is not None:
+                raise ResultsError(f"refusing to move {self.path} aside (--fresh): another "
+                                   f"runner is using it ({holder}); wait for it to finish or "
+                                   f"stop it first")
+            aside = where.with_name(f"{where.name}.old-{_stamp()}")
+            try:
+                os.rename(where, aside)
+            except OSError as exc:
+                raise ResultsError(f"cannot move {self.path} aside to {aside}: "
+                                   f"{_describe_oserror(exc)}") from exc
+        return aside
+
+    def _is_results_folder(self) -> bool:
+        try:
+            text = self.manifest_path.read_text(encoding="utf-8")
+        except OSError:
+            return False
+        try:
+            data = json.loads(text)
+        except ValueError:
+            return self.units_path.is_dir()  # a ramrl folder whose manifest was damaged
+        return isinstance(data, dict) and data.get("kind") == "ramrl-results"
+
+    def _live_holder(self) -> str | None:
+        """A description of another live runner on this folder, or ``None``: a live claim
+        file, or a manifest that says ``running`` for a live process on this host."""
+        if self.units_path.is_dir():
+            for claim in sorted(self.units_path.glob("*/*.claim")):
+                if self._claim_is_live(claim):
+                    return f"it holds {claim.relative_to(self.path)}"
+        with contextlib.suppress(OSError, ValueError, KeyError, TypeError, IndexError):
+            manifest = json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            last = manifest["history"][-1]
+            if (manifest.get("status") == "running" and last.get("host") == self._host
+                    and int(last["pid"]) != os.getpid()
+                    and _pid_alive(int(last["pid"]), last.get("start_time"))):
+                return f"its manifest says running, pid {last['pid']}"
+        return None
 
     def probe_writable(self) -> None:
         """Create, fsync and remove a probe file, so an unwritable folder fails up front.

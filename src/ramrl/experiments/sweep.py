@@ -30,8 +30,9 @@ from pathlib import Path
 from typing import Any
 
 from ramrl.errors import ConfigError, ResultsError, ValidationError
-from ramrl.experiments.backends import Backend, UnitOutcome, make_backend
-from ramrl.experiments.config import SweepConfig, UnitSpec, resolve_unit_fn
+from ramrl.experiments.backends import Backend, LocalBackend, UnitOutcome, make_backend
+from ramrl.experiments.config import SweepConfig, UnitSpec
+from ramrl.experiments.preflight import check_runnable
 from ramrl.experiments.storage import ResultsDir, load_results, validate_unit_frame
 
 __all__ = ["SweepReport", "UnitFailure", "run_sweep"]
@@ -153,7 +154,8 @@ class _Progress:
 
 def run_sweep(config: SweepConfig, out_dir: str | Path, *, workers: int | None = None,
               backend: str | Backend = "local", address: str | None = None,
-              fresh: bool = False, extend: bool = False, progress: bool = True) -> SweepReport:
+              fresh: bool = False, extend: bool = False, progress: bool = True,
+              trusted_only: bool = False) -> SweepReport:
     """Run every unit of ``config`` that ``out_dir`` does not hold yet.
 
     Args:
@@ -166,12 +168,17 @@ def run_sweep(config: SweepConfig, out_dir: str | Path, *, workers: int | None =
         fresh: move an existing results folder aside and start empty.
         extend: allow a stored config with fewer experiments or agents.
         progress: show a progress bar on stderr.
+        trusted_only: refuse a config whose unit function is not ramrl's own or whose
+            environment id would import a module (see :mod:`ramrl.experiments.preflight`).
 
     Returns:
         A :class:`SweepReport`; ``report.ok`` is false if a unit failed or units are missing.
 
     Raises:
-        ConfigError: ``config`` is not a SweepConfig or its ``unit_fn`` cannot be imported.
+        ConfigError: before anything is written: ``config`` is not a SweepConfig, its
+            ``unit_fn`` cannot be imported, or (for ramrl's own unit function) its environment
+            or a learner cannot be built from its kind and parameters
+            (:func:`ramrl.experiments.preflight.check_runnable`; file, line and key named).
         ResultsError: unwritable folder, config drift, or a failed write (e.g. disk full);
             finished units stay intact and the same call resumes.
         KeyboardInterrupt: after stopping the workers and releasing claims; finished units
@@ -179,12 +186,14 @@ def run_sweep(config: SweepConfig, out_dir: str | Path, *, workers: int | None =
     """
     if not isinstance(config, SweepConfig):
         raise ConfigError(f"config must be a SweepConfig, got {type(config).__name__}")
-    resolve_unit_fn(config.unit_fn)  # fail before any work if it cannot be imported
+    check_runnable(config, trusted_only=trusted_only)  # before any file is written
     runner = make_backend(backend, workers=workers, address=address)
     results = ResultsDir(out_dir).prepare(config, fresh=fresh, extend=extend)
     units = config.units()
     report = SweepReport(out_dir=results.path, total=len(units))
     finished = {u.key for u in units if results.unit_state(u).status == "finished"}
+    if isinstance(runner, LocalBackend):  # never more worker processes than units to run
+        runner.workers = max(1, min(runner.workers, len(units) - len(finished)))
     report.skipped.extend(u.key for u in units if u.key in finished)
     for spec in units:
         if spec.key in finished:

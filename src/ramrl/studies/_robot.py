@@ -38,7 +38,6 @@ import json
 import os
 import time
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, cast
@@ -178,6 +177,10 @@ def _run_and_store(unit: RobotUnit, units_dir: str) -> str:
     return unit.name
 
 
+def _run_job(job: tuple[RobotUnit, str]) -> str:
+    return _run_and_store(*job)
+
+
 def _load_unit(units_dir: Path, unit: RobotUnit) -> tuple[pd.DataFrame, pd.DataFrame] | None:
     ep, tr = units_dir / f"{unit.name}.parquet", units_dir / f"{unit.name}.traj.parquet"
     if not (ep.exists() and tr.exists()):
@@ -195,10 +198,24 @@ def _load_unit(units_dir: Path, unit: RobotUnit) -> tuple[pd.DataFrame, pd.DataF
     return episodes, traj
 
 
+def _check_units(units: list[RobotUnit]) -> None:
+    """Build each distinct environment of ``units`` once (a cheap model), so that a unit that
+    cannot run (e.g. a resolution too coarse) fails before any file is written."""
+    from ramrl.envs.robot import RobotNavigationEnv
+
+    for resolution, max_steps in sorted({(u.resolution, u.max_steps) for u in units}):
+        RobotNavigationEnv(resolution=resolution, max_steps=max_steps, model_samples=64)
+
+
 def _run_units(out_dir: str | os.PathLike, units: list[RobotUnit], config: dict[str, Any],
                workers: int, progress: bool) -> tuple[pd.DataFrame, pd.DataFrame]:
+    from ramrl.experiments.backends import check_workers, run_in_pool
     from ramrl.experiments.storage import atomic_write_bytes, atomic_write_json
 
+    # Everything is checked before the folder or its config.json is written, so a refused
+    # command leaves no trace that would refuse the next, valid one.
+    workers = check_workers(workers)
+    _check_units(units)
     out = Path(out_dir)
     units_dir = out / "units"
     try:
@@ -218,21 +235,12 @@ def _run_units(out_dir: str | os.PathLike, units: list[RobotUnit], config: dict[
         atomic_write_json(cfg_path, config)
     todo = [u for u in units if _load_unit(units_dir, u) is None]
     start = time.perf_counter()
-    if todo:
-        if workers > 1:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(_run_and_store, u, str(units_dir)) for u in todo]
-                for i, f in enumerate(futures):
-                    name = f.result()
-                    if progress:
-                        print(f"[{i + 1}/{len(todo)}] {name} "
-                              f"({time.perf_counter() - start:.0f} s)", flush=True)
-        else:
-            for i, u in enumerate(todo):
-                _run_and_store(u, str(units_dir))
-                if progress:
-                    print(f"[{i + 1}/{len(todo)}] {u.name} "
-                          f"({time.perf_counter() - start:.0f} s)", flush=True)
+    # The engine's pool, with min(workers, units to run) processes (inline for one).
+    jobs = [(u, str(units_dir)) for u in todo]
+    for i, (_, name) in enumerate(run_in_pool(_run_job, jobs, workers)):
+        if progress:
+            print(f"[{i + 1}/{len(todo)}] {name} ({time.perf_counter() - start:.0f} s)",
+                  flush=True)
     loaded = [_load_unit(units_dir, u) for u in units]
     if any(p is None for p in loaded):
         raise ResultsError(f"some units in {units_dir} could not be read back")
