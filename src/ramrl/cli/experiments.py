@@ -48,10 +48,15 @@ def run(config: str, out: str | None, workers: int | None, backend: str, address
                        address=address or os.environ.get("RAY_ADDRESS"), fresh=fresh,
                        extend=extend, progress=not no_progress, trusted_only=trusted_only)
     data = {"out": str(out_dir), "done": len(report.done), "skipped": len(report.skipped),
-            "failed": len(report.failed), "total": report.total}
+            "failed": len(report.failed), "busy": [list(u) for u in report.busy],
+            "total": report.total, "complete": report.complete}
     click.echo(json.dumps(data) if as_json else
                f"{out_dir}: {data['done']} unit(s) run, {data['skipped']} already done, "
-               f"{data['failed']} failed, of {data['total']}")
+               f"{data['failed']} failed, {len(report.busy)} busy in another runner, of "
+               f"{data['total']}")
+    busy = report.busy_message()
+    if busy and not as_json:
+        click.echo(busy, err=True)
     failure = report.failure_message()
     if failure:
         raise click.ClickException(failure)
@@ -63,18 +68,21 @@ def run(config: str, out: str | None, workers: int | None, backend: str, address
 def plot(results: str, as_json: bool) -> None:
     """Redraw the figures of a results folder, also of a half-finished sweep."""
     from ramrl.analysis.plots import plot_learning_curves
-    from ramrl.experiments.storage import load_episodes
+    from ramrl.experiments.storage import load_results
 
+    # Reading a folder is data only: the manifest's unit function is never imported and its
+    # environment never built (only the marble maze's own summary builds ramrl's maze).
     out = Path(results)
-    episodes = load_episodes(out)
+    loaded = load_results(out)
+    episodes = loaded.episodes
+    problems = loaded.problems()
+    incomplete = loaded.incomplete_line()
     if episodes.empty:
-        raise click.ClickException(f"{out}: no finished units to plot yet")
-    counts = {str(a): int(df.experiment.nunique()) for a, df in episodes.groupby("agent")}
-    manifest = out / "manifest.json"
-    env_id = None
-    if manifest.exists():
-        env_id = json.loads(manifest.read_text()).get("config", {}).get("env", {}).get("id")
-    if env_id == "ramrl/MarbleMaze-v0":
+        raise click.ClickException(f"{out}: no finished units to plot yet"
+                                   + "".join(f"\n  {p}" for p in problems))
+    counts = dict(loaded.experiments)  # every agent of the config, also one with none
+    config = loaded.config
+    if config is not None and config.env.id == "ramrl/MarbleMaze-v0":
         from ramrl.studies.figure4 import write_outputs
 
         files = write_outputs(out)["files"]
@@ -82,8 +90,15 @@ def plot(results: str, as_json: bool) -> None:
         files = [str(p) for p in plot_learning_curves(episodes, out, v_star=None,
                                                         max_runs=None, stem="curves")]
     if as_json:
-        click.echo(json.dumps({"experiments": counts, "files": files}))
+        click.echo(json.dumps({"experiments": counts, "files": files,
+                               "complete": incomplete is None, "incomplete": incomplete,
+                               "missing": [list(u) for u in loaded.missing],
+                               "damaged": [list(u) for u in loaded.damaged]}))
     else:
+        if incomplete is not None:
+            click.echo(incomplete)
+            for problem in problems:
+                click.echo(f"  {problem}")
         for agent, n in counts.items():
             click.echo(f"{agent}: {n} experiment(s)")
         click.echo("Files: " + ", ".join(files))

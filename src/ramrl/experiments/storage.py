@@ -53,6 +53,8 @@ import pandas as pd
 
 from ramrl.errors import ConfigError, ResultsError, ValidationError
 from ramrl.experiments.config import (
+    DEFAULT_UNIT_FN,
+    UNIT_FN_ALIASES,
     SweepConfig,
     UnitSpec,
     config_error,
@@ -78,6 +80,7 @@ __all__ = [
     "load_episodes",
     "load_results",
     "results_path",
+    "unit_schema_problem",
     "validate_unit_frame",
 ]
 
@@ -283,6 +286,45 @@ def validate_unit_frame(spec: UnitSpec, frame: object) -> pd.DataFrame:
     return df
 
 
+_NUMERIC = ("experiment", "episode", "return", "steps", "policy_value")
+
+
+def _default_unit_fn(dotted: str) -> bool:
+    return UNIT_FN_ALIASES.get(dotted, dotted) == DEFAULT_UNIT_FN
+
+
+def unit_schema_problem(spec: UnitSpec, df: pd.DataFrame) -> str | None:
+    """What is wrong with a stored unit's rows, or ``None``: the check of every read.
+
+    Every unit has ``agent`` (the spec's id in every row), ``experiment`` (its index) and
+    ``episode`` (``0 .. episodes-1`` in order) columns and one row per episode; a unit of
+    ramrl's own unit function also has every column of :data:`EPISODE_COLUMNS`, the numeric
+    ones numeric. Needs no import of the unit function.
+    """
+    want = ["agent", "experiment", "episode"]
+    if _default_unit_fn(spec.unit_fn):
+        want = list(EPISODE_COLUMNS)
+    absent = [c for c in want if c not in df.columns]
+    if absent:
+        return f"columns {absent} missing (has {list(df.columns)})"
+    for column in _NUMERIC:
+        if column in df.columns and column in want and not (
+                pd.api.types.is_numeric_dtype(df[column])
+                and not pd.api.types.is_bool_dtype(df[column])):
+            return f"column {column!r} is {df[column].dtype}, not numeric"
+    n = spec.agent.episodes
+    if len(df) != n:
+        return f"{len(df)} rows, the config asks for {n} episodes"
+    if not pd.api.types.is_integer_dtype(df["episode"]) or \
+            df["episode"].tolist() != list(range(n)):
+        return f"episode column is not 0..{n - 1} in order"
+    if not (df["agent"] == spec.agent.id).all():
+        return f"agent column is not {spec.agent.id!r} in every row"
+    if not (df["experiment"] == spec.experiment).all():
+        return f"experiment column is not {spec.experiment} in every row"
+    return None
+
+
 def _frame_bytes(df: pd.DataFrame) -> bytes:
     buf = io.BytesIO()
     df.to_parquet(buf, engine="pyarrow", index=False)
@@ -437,6 +479,37 @@ class LoadedResults:
     """(agent, experiment, reason) of units skipped because their files are damaged."""
     config: SweepConfig | None = None
     """The config from the manifest, if there is one."""
+    missing: list[tuple[str, int]] = field(default_factory=list)
+    """(agent, experiment) of units the config asks for that have no files (not run yet)."""
+
+    @property
+    def units_expected(self) -> int:
+        """Units the manifest's config asks for."""
+        return sum(self.expected.values())
+
+    @property
+    def units_finished(self) -> int:
+        """Units loaded."""
+        return sum(self.experiments.values())
+
+    def problems(self) -> list[str]:
+        """One line per unit left out: ``missing: rmax experiment 3`` or ``damaged: rmax
+        experiment 3 (parquet checksum does not match its marker)``; empty when complete."""
+        return ([f"damaged: {a} experiment {e} ({why})" for a, e, why in self.damaged]
+                + [f"missing: {a} experiment {e}" for a, e in self.missing])
+
+    def incomplete_line(self) -> str | None:
+        """``INCOMPLETE: 29 of 30 units (missing: rmax/3; damaged: q/0)``, or ``None`` when
+        every unit is loaded (the first line of a summary built from this folder)."""
+        if self.complete and not self.damaged:
+            return None
+        parts = []
+        if self.missing:
+            parts.append("missing: " + ", ".join(f"{a}/{e}" for a, e in self.missing))
+        if self.damaged:
+            parts.append("damaged: " + ", ".join(f"{a}/{e}" for a, e, _ in self.damaged))
+        return (f"INCOMPLETE: {self.units_finished} of {self.units_expected} units"
+                + (f" ({'; '.join(parts)})" if parts else ""))
 
     @property
     def complete(self) -> bool:
@@ -728,40 +801,65 @@ class ResultsDir:
     # ---- units
 
     def unit_state(self, spec: UnitSpec) -> UnitState:
-        """Whether a unit is finished, missing or damaged (no files are changed)."""
+        """Whether a unit is finished, missing or damaged (no files are changed).
+
+        A finished unit has a valid marker for this unit's config, a parquet of the marker's
+        size and sha256, and rows of the schema :func:`unit_schema_problem` checks; anything
+        else is damaged (and quarantined and redone by the runner that claims it).
+        """
+        return self._inspect(spec)[0]
+
+    def _inspect(self, spec: UnitSpec) -> tuple[UnitState, pd.DataFrame | None]:
+        state, data = self._inspect_files(spec)
+        if state.status != "finished" or data is None:
+            return state, None
+        try:
+            df = pd.read_parquet(io.BytesIO(data), engine="pyarrow")
+        except Exception as exc:  # noqa: BLE001  (pyarrow raises several types on bad files)
+            return UnitState("damaged", f"parquet cannot be read ({type(exc).__name__}: "
+                                        f"{exc})"), None
+        marker = state.marker or {}
+        problem = unit_schema_problem(spec, df)
+        if problem is None and len(df) != marker.get("rows"):
+            problem = f"{len(df)} rows, its marker says {marker.get('rows')}"
+        if problem is not None:
+            return UnitState("damaged", f"wrong schema: {problem}"), None
+        return state, df
+
+    def _inspect_files(self, spec: UnitSpec) -> tuple[UnitState, bytes | None]:
         agent, exp = spec.key
         marker_path = self.unit_file(agent, exp, ".done")
         parquet = self.unit_file(agent, exp, ".parquet")
         if not marker_path.exists():
             if parquet.exists():
-                return UnitState("damaged", "parquet without completion marker")
+                return UnitState("damaged", "parquet without completion marker"), None
             if self._temp_files(agent, exp):
-                return UnitState("damaged", "leftover temp file of an interrupted write")
-            return UnitState("missing")
+                return UnitState("damaged", "leftover temp file of an interrupted write"), None
+            return UnitState("missing"), None
         try:
             marker = json.loads(marker_path.read_text(encoding="utf-8"))
             rows, size, digest = marker["rows"], marker["bytes"], marker["sha256"]
             stored_hash = marker["unit_hash"]
         except (OSError, ValueError, KeyError, TypeError) as exc:
-            return UnitState("damaged", f"unreadable completion marker ({exc})")
+            return UnitState("damaged", f"unreadable completion marker ({exc})"), None
         if stored_hash != unit_hash(spec):
-            return UnitState("damaged", "completion marker from a different config")
+            return UnitState("damaged", "completion marker from a different config"), None
         try:
             data = parquet.read_bytes()
         except FileNotFoundError:
-            return UnitState("damaged", "completion marker without parquet file")
+            return UnitState("damaged", "completion marker without parquet file"), None
         except OSError as exc:
-            return UnitState("damaged", f"unreadable parquet ({exc})")
+            return UnitState("damaged", f"unreadable parquet ({exc})"), None
         if len(data) == 0:
-            return UnitState("damaged", "zero-byte parquet file")
+            return UnitState("damaged", "zero-byte parquet file"), None
         if len(data) != size:
             return UnitState("damaged", f"truncated or resized parquet: {len(data)} bytes, "
-                                        f"marker says {size}")
+                                        f"marker says {size}"), None
         if hashlib.sha256(data).hexdigest() != digest:
-            return UnitState("damaged", "parquet checksum does not match its marker")
+            return UnitState("damaged", "parquet checksum does not match its marker"), None
         if not isinstance(rows, int) or rows < 0:
-            return UnitState("damaged", f"bad row count {rows!r} in marker")
-        return UnitState("finished", marker=marker)
+            return UnitState("damaged", f"bad row count {rows!r} in marker"), None
+        return UnitState("finished", marker=marker), data
 
     def _temp_files(self, agent: str, exp: int) -> list[Path]:
         folder = self.units_path / agent
@@ -942,21 +1040,10 @@ class ResultsDir:
         Raises:
             ResultsError: the unit is not finished or its file does not match its marker.
         """
-        state = self.unit_state(spec)
-        if state.status != "finished":
+        state, df = self._inspect(spec)
+        if state.status != "finished" or df is None:
             raise ResultsError(f"unit ({spec.agent.id}, {spec.experiment}) in {self.path} is "
                                f"{state.status}{': ' + state.reason if state.reason else ''}")
-        return self._read_checked(spec, state.marker or {})
-
-    def _read_checked(self, spec: UnitSpec, marker: dict[str, Any]) -> pd.DataFrame:
-        path = self.unit_file(*spec.key, ".parquet")
-        try:
-            df = pd.read_parquet(io.BytesIO(path.read_bytes()), engine="pyarrow")
-        except Exception as exc:  # pyarrow raises several types on corrupt files
-            raise ResultsError(f"{path} cannot be read as parquet: {exc}") from exc
-        if len(df) != marker.get("rows"):
-            raise ResultsError(f"{path} has {len(df)} rows, its marker says "
-                               f"{marker.get('rows')}")
         return df
 
     def write_episodes(self, df: pd.DataFrame) -> tuple[Path, Path]:
@@ -1000,36 +1087,36 @@ def load_results(out_dir: str | Path) -> LoadedResults:
     frames: list[pd.DataFrame] = []
     counts = {a.id: 0 for a in config.agents}
     damaged: list[tuple[str, int, str]] = []
+    missing: list[tuple[str, int]] = []
     for agent in config.agents:
         if not (results.units_path / agent.id).is_dir():
+            missing.extend((agent.id, exp) for exp in range(config.experiments))
             continue
         for exp in range(config.experiments):
-            spec = config.unit(agent.id, exp)
-            state = results.unit_state(spec)
+            state, df = results._inspect(config.unit(agent.id, exp))
             if state.status == "missing":
-                continue
-            if state.status != "finished":
+                missing.append((agent.id, exp))
+            elif state.status != "finished" or df is None:
                 damaged.append((agent.id, exp, state.reason))
-                continue
-            try:
-                frames.append(results._read_checked(spec, state.marker or {}))
-            except ResultsError as exc:
-                damaged.append((agent.id, exp, str(exc)))
-                continue
-            counts[agent.id] += 1
+            else:
+                frames.append(df)
+                counts[agent.id] += 1
     return LoadedResults(episodes=_sort_episodes(frames), experiments=counts,
                          expected={a.id: config.experiments for a in config.agents},
-                         damaged=damaged, config=config)
+                         damaged=damaged, missing=missing, config=config)
 
 
 def load_episodes(out_dir: str | Path) -> pd.DataFrame:
     """All finished units' rows, sorted by (agent, experiment, episode).
 
-    ``df.attrs["experiments"]`` maps each agent id to its number of finished experiments and
-    ``df.attrs["expected"]`` to the number the config asks for. See :func:`load_results`.
+    ``df.attrs["experiments"]`` maps each agent id to its number of finished experiments,
+    ``df.attrs["expected"]`` to the number the config asks for, ``df.attrs["missing"]`` and
+    ``df.attrs["damaged"]`` list the units left out. See :func:`load_results`.
     """
     loaded = load_results(out_dir)
     df = loaded.episodes
     df.attrs["experiments"] = dict(loaded.experiments)
     df.attrs["expected"] = dict(loaded.expected)
+    df.attrs["missing"] = [list(u) for u in loaded.missing]
+    df.attrs["damaged"] = [list(u) for u in loaded.damaged]
     return df

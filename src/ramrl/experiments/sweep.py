@@ -90,6 +90,15 @@ class SweepReport:
                   for f in self.failed]
         return "\n".join(lines)
 
+    def busy_message(self) -> str | None:
+        """The note a command prints when units were left to another runner (else ``None``)."""
+        if not self.busy:
+            return None
+        units = ", ".join(f"{a}/{e}" for a, e in self.busy)
+        return (f"{len(self.busy)} unit(s) were busy in another runner on {self.out_dir} and "
+                f"left to it ({units}); the results are incomplete until it finishes them "
+                f"(rerun this command afterwards to collect them)")
+
     def summary(self) -> str:
         """A short human-readable summary, with the first line of each failure."""
         lines = [f"{self.out_dir}: {len(self.done)} units run, {len(self.skipped)} already "

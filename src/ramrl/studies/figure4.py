@@ -151,8 +151,13 @@ def _fmt(x: Any) -> str:
 
 
 def summary_markdown(s: dict[str, Any]) -> str:
-    """``summary.md``: our numbers beside the paper's."""
-    lines = ["# Figure 4 reproduction: summary", "",
+    """``summary.md``: our numbers beside the paper's.
+
+    A summary built from an incomplete folder (``s["complete"]`` false) starts with its
+    ``INCOMPLETE: n of N units (missing: ...; damaged: ...)`` line.
+    """
+    head = [s["incomplete"], ""] if s.get("complete", True) is False else []
+    lines = head + ["# Figure 4 reproduction: summary", "",
              f"Optimal policy from the start: V* = {s['v_star']:.4f}, expected steps "
              f"{s['optimal_steps']:.1f} (paper: approximately {PAPER['optimal_steps']}), pit "
              f"probability {s['optimal_pit_probability']:.3g}.", "",
@@ -202,21 +207,40 @@ def reproduce_figure4(out_dir: str | Path, *, experiments: int = 10, runs: int |
 
 
 def write_outputs(out_dir: str | Path) -> dict[str, Any]:
-    """Figures and summary from whatever ``out_dir`` holds (also a half-finished sweep)."""
+    """Figures and summary from whatever ``out_dir`` holds (also a half-finished sweep).
+
+    Results never silently shrink: a unit that is missing or damaged is named in
+    ``problems`` (one line each), ``summary.json`` says ``"complete": false`` with the
+    lists of missing and damaged units, and ``summary.md`` starts with an ``INCOMPLETE``
+    line.
+
+    Returns:
+        ``{"summary": dict, "files": [...], "complete": bool, "problems": [str, ...]}``.
+    """
     from ramrl.analysis.plots import plot_learning_curves
-    from ramrl.experiments.storage import atomic_write_bytes, atomic_write_json, load_episodes
+    from ramrl.experiments.storage import atomic_write_bytes, atomic_write_json, load_results
 
     out = Path(out_dir)
-    episodes = load_episodes(out)
+    loaded = load_results(out)
+    episodes = loaded.episodes
     opt = _optimum()
     summary = summarize(episodes, opt["v_star"], opt["steps"], opt["pit_probability"])
+    incomplete = loaded.incomplete_line()
+    summary["complete"] = incomplete is None
+    if incomplete is not None:
+        summary["incomplete"] = incomplete
+        summary["units"] = {"finished": loaded.units_finished,
+                            "expected": loaded.units_expected,
+                            "missing": [list(u) for u in loaded.missing],
+                            "damaged": [list(u) for u in loaded.damaged]}
     atomic_write_json(out / "summary.json", jsonable(summary))
     atomic_write_bytes(out / "summary.md", summary_markdown(summary).encode())
     paths = plot_learning_curves(episodes, out, v_star=opt["v_star"], max_runs=500,
                                  stem="figure4")
     paths += plot_learning_curves(episodes, out, v_star=opt["v_star"], max_runs=None,
                                   stem="figure4-all-runs")
-    return {"summary": summary, "files": [str(p) for p in paths]}
+    return {"summary": summary, "files": [str(p) for p in paths],
+            "complete": incomplete is None, "problems": loaded.problems()}
 
 
 @click.command("figure4", cls=RamrlCommand)
@@ -258,6 +282,9 @@ def command(out: str, experiments: int, runs: int | None, workers: int | None, b
     else:
         click.echo(summary_markdown(result["summary"]))
         click.echo("Files: " + ", ".join(result["files"]))
+    busy = result["report"].busy_message()
+    if busy:
+        click.echo(busy, err=True)
     failure = result["report"].failure_message()
     if failure:
         raise click.ClickException(failure)
