@@ -219,8 +219,9 @@ def test_robot_pool_never_starts_more_workers_than_units(tmp_path, monkeypatch) 
     items = list(range(2))
     assert sorted(r for _, r in backends.run_in_pool(abs, items, 12)) == [0, 1]
     assert sizes == [2]
-    assert [r for _, r in backends.run_in_pool(abs, [-3], 12)] == [3]  # one unit: inline
-    assert sizes == [2]
+    assert [r for _, r in backends.run_in_pool(abs, [-3], 12)] == [3]  # one unit: one process
+    assert [r for _, r in backends.run_in_pool(abs, [-4], 1)] == [4]   # workers=1: inline
+    assert sizes == [2, 1]
 
 
 # --------------------------------------------------------------------------- class 6
@@ -301,3 +302,24 @@ def test_trusted_only_accepts_ramrl_own_configs(tmp_path) -> None:
 
     check_runnable(figure4_config(), trusted_only=True)
     check_runnable(loads_config(GOOD), trusted_only=True)
+
+
+def test_a_sweep_never_starts_more_workers_than_units(tmp_path, monkeypatch, fake_log) -> None:
+    from exp_fake_units import make_config
+
+    from ramrl.experiments import backends
+
+    sizes: list[int] = []
+    real = backends._process_pool
+
+    def spy(workers, ctx, q=None):
+        sizes.append(workers)
+        return real(workers, ctx, q)
+
+    monkeypatch.setattr(backends, "_process_pool", spy)
+    report = run_sweep(make_config(experiments=1), tmp_path / "out", workers=12,
+                       progress=False)
+    assert report.ok and sizes == [2]
+    with pytest.raises(ValidationError, match=r"workers must be an integer in \[1, 1024\]"):
+        run_sweep(make_config(experiments=1), tmp_path / "other", workers=-5, progress=False)
+    assert not (tmp_path / "other").exists()

@@ -221,6 +221,9 @@ class LocalBackend:
         if workers is None:
             workers = min(os.cpu_count() or 1, MAX_WORKERS)
         workers = check_workers(workers)
+        #: Inline only when one worker was asked for; a pool shrunk to one process (fewer
+        #: units than workers) still runs units in a process of their own.
+        self.inline = workers == 1
         if context not in ("spawn", "forkserver"):
             raise ValidationError(f"context must be 'spawn' or 'forkserver', got {context!r}")
         self.workers = workers
@@ -235,7 +238,7 @@ class LocalBackend:
     def run(self, specs: Iterable[UnitSpec],
             progress: ProgressSink | None = None) -> Iterator[UnitOutcome]:
         """Run the specs, yielding outcomes as units finish (see :class:`Backend`)."""
-        if self.workers == 1:
+        if self.inline:
             yield from self._run_inline(specs, progress)
         else:
             yield from self._run_pool(specs, progress)
@@ -337,7 +340,7 @@ def run_in_pool(fn: Callable[[Any], Any], items: Iterable[Any], workers: int, *,
 
     For work that is not a :class:`UnitSpec` (the robot studies' units): the same pool as
     :class:`LocalBackend` (start method, SIGINT handling, termination on Ctrl-C or error),
-    with ``min(workers, len(items))`` processes, inline in this process when that is 1.
+    with ``min(workers, len(items))`` processes; inline in this process for ``workers=1``.
     ``fn`` must be a top-level function (it is pickled to the workers).
 
     Raises:
@@ -347,7 +350,7 @@ def run_in_pool(fn: Callable[[Any], Any], items: Iterable[Any], workers: int, *,
     workers = check_workers(workers)
     todo = list(items)
     size = min(workers, len(todo))
-    if size <= 1:
+    if workers == 1 or not todo:
         for item in todo:
             yield item, fn(item)
         return
