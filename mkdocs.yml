@@ -77,6 +77,7 @@ nav:
       - Learning problems and bounds: learning-problems.md
       - The robot: robot.md
       - Experiments: experiments.md
+      - Reliability: reliability.md
       - Grid-world layouts: layouts.md
       - Performance: performance.md
   # BEGIN api nav (docs/_scripts/gen_api_pages.py)
