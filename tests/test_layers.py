@@ -23,7 +23,7 @@ SRC = Path(ramrl.__file__).resolve().parent
 #: The layer table, bottom up (the longest matching prefix decides a module's layer).
 LAYERS: dict[int, tuple[str, ...]] = {
     0: ("ramrl.errors", "ramrl._validate", "ramrl._json", "ramrl._format", "ramrl._version",
-        "ramrl._compat", "ramrl._click"),
+        "ramrl._compat", "ramrl._click", "ramrl._files"),
     1: ("ramrl.ram", "ramrl.mdp", "ramrl._linalg", "ramrl.bounds"),
     2: ("ramrl.planning",),
     3: ("ramrl.envs",),

@@ -39,6 +39,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ramrl import _validate as v
+from ramrl._files import LAYOUT_MAX_BYTES, read_text_limited
 from ramrl.errors import LayoutError, ValidationError
 from ramrl.ram import RAM, to_mdp
 
@@ -459,8 +460,8 @@ def read_layout_file(path: str | os.PathLike[str]) -> Layout:
     """
     path = os.fspath(path)
     try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
+        text = read_text_limited(path, LAYOUT_MAX_BYTES, "layout file",
+                                 lambda msg: LayoutError(msg, source=path))
     except (OSError, UnicodeDecodeError) as exc:
         raise LayoutError(f"cannot read layout file: {exc}", source=path) from None
     stem = os.path.splitext(os.path.basename(path))[0]

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from ramrl._files import CONFIG_MAX_BYTES, read_text_limited
 from ramrl.errors import ConfigError
 
 if TYPE_CHECKING:
@@ -319,6 +320,14 @@ _ENV = {"id", "kwargs", "max_episode_steps"}
 _AGENT = {"id", "kind", "params", "episodes"}
 
 
+def _file_error(path: Path) -> Callable[[str], ConfigError]:
+    def make(message: str) -> ConfigError:
+        err = ConfigError(f"{path}: {message}")
+        err.source, err.line, err.key = str(path), None, None
+        return err
+    return make
+
+
 def load_config(path: str | Path) -> SweepConfig:
     """Read a sweep config from a TOML file.
 
@@ -335,7 +344,7 @@ def load_config(path: str | Path) -> SweepConfig:
     """
     path = Path(path)
     try:
-        text = path.read_text(encoding="utf-8")
+        text = read_text_limited(path, CONFIG_MAX_BYTES, "config", _file_error(path))
     except (OSError, UnicodeDecodeError) as exc:
         err = ConfigError(f"{path}: cannot read config: {exc}")
         err.source, err.line, err.key = str(path), None, None
