@@ -8,6 +8,7 @@ import math
 import pytest
 from click.testing import CliRunner
 
+from ramrl._json import jsonable
 from ramrl.bounds import lock_bounds, theorem1, theorem1_explicit, theorem1_rough
 from ramrl.cli.bounds import bounds as bounds_cmd
 from ramrl.errors import ValidationError
@@ -96,10 +97,37 @@ def test_bounds_command_text_json_and_env() -> None:
     assert res.exit_code == 0, res.output
     data = json.loads(res.output)
     assert data["params"]["n"] == 81 and data["params"]["k"] == 18
-    assert data["vacuous"] is True and data["ram_rmax"]["rough"]["M"] == "inf"
+    assert data["vacuous"] is True and data["ram_rmax"]["rough"]["M"] is None
     res = runner.invoke(bounds_cmd, ["--actions", "4"])
     assert res.exit_code == 2 and "--states" in res.output
     res = runner.invoke(bounds_cmd, ["--env", "ramrl/Nope-v0"])
     assert res.exit_code == 2 and "not a registered" in res.output
     res = runner.invoke(bounds_cmd, ["--help"])
     assert "Strehl" in res.output and "k m l / (eps^3 (1 - gamma)^6)" in res.output
+
+
+@pytest.mark.parametrize("extreme", [
+    {"epsilon": 1e-300}, {"epsilon": 1e-320}, {"epsilon": 1e300}, {"r_max": 1e300},
+    {"r_max": 1e-320}, {"r_max": 1e300, "epsilon": 1e-320}, {"delta": 1e-320},
+    {"gamma": 1 - 2**-53}, {"gamma": 1e-320}, {"gamma": 0.0}])
+@pytest.mark.parametrize("sizes", [(10, 2, 2, 2), (10**12, 10**6, 10**12, 10**12),
+                                   (1, 1, 1, 1)])
+def test_extreme_inputs_give_documented_values(extreme, sizes) -> None:
+    """Never ZeroDivisionError / OverflowError: an infinite value is flagged vacuous."""
+    params = {"epsilon": 0.1, "delta": 0.05, "gamma": 0.95, "r_max": 1.0, **extreme}
+    out = theorem1(*sizes, **params)
+    json.dumps(jsonable(out), allow_nan=False)
+    for side in ("ram_rmax", "rmax"):
+        for form in ("rough", "explicit"):
+            b = out[side][form]
+            values = [b["M"], b["steps"]] if form == "rough" else [
+                b["M"], b["steps_main"], b["steps_with_logs"]]
+            assert all(not math.isnan(x) and x >= 0 for x in values)
+            assert b["vacuous"] == any(math.isinf(x) for x in values)
+            assert out["vacuous"] or not b["vacuous"]
+
+
+def test_tiny_epsilon_is_infinite_not_an_error() -> None:
+    out = theorem1(10, 2, 2, 2, epsilon=1e-300, delta=0.05, gamma=0.95)
+    assert out["vacuous"] is True and math.isinf(out["ram_rmax"]["rough"]["steps"])
+    assert jsonable(out)["ram_rmax"]["rough"]["steps"] is None

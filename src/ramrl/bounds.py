@@ -32,12 +32,21 @@ is n * m * n = n^2 m.
 The combination locks (section "Learning Problems and Analysis"): a learner that knows only
 eta or only kappa needs Omega(m n^2) steps to reach the goal; one that knows both reaches it
 in O(n m k). All functions are pure and return plain dicts.
+
+**Extreme inputs.** Every function returns for every valid input, never raising
+``ZeroDivisionError`` or ``OverflowError``: a value too large for a float (about 1.8e308,
+e.g. at eps = 1e-300 or R_max = 1e300) is ``math.inf``, and ``vacuous`` is then ``True``
+as at gamma = 1 (an infinite bound says nothing). In JSON (``ramrl bounds --json``) the
+infinities are ``null`` beside ``"vacuous": true``. The common case is computed exactly as
+the formulas are written; only where a power or quotient would leave the float range is it
+taken through logarithms.
 """
 
 from __future__ import annotations
 
 import math
 import numbers
+import sys
 from typing import Any
 
 from ramrl import _validate as v
@@ -66,9 +75,41 @@ def _check(epsilon: float, gamma: float, delta: float | None = None) -> tuple[fl
     return eps, gam, dl
 
 
+# Where eps and R_max may be squared and multiplied in floats without leaving the normal
+# float range (1 - gamma >= 2^-53, so (1 - gamma)^6 stays normal).
+_NORMAL_LOW, _NORMAL_HIGH = 1e-60, 1e60
+
+
 def _power_inv(base: float, power: int) -> float:
-    """1 / base**power, infinite at base = 0."""
-    return math.inf if base == 0.0 else 1.0 / base**power
+    """1 / base**power, infinite at base = 0 or where base**power underflows."""
+    return _div(1.0, _pow(base, power))
+
+
+def _pow(base: float, power: int) -> float:
+    """base**power for base >= 0; ``inf`` where it overflows (0.0 where it underflows)."""
+    try:
+        return float(base) ** power
+    except OverflowError:
+        return math.inf
+
+
+def _div(num: float, den: float) -> float:
+    """num / den for num, den >= 0 (ints of any size too); ``inf`` at den = 0 or on
+    overflow (an ``int / float`` quotient too large for a float raises in Python)."""
+    if den == 0:
+        return math.inf if num > 0 else 0.0
+    try:
+        return num / den
+    except OverflowError:
+        return math.inf
+
+
+def _ln_ratio(num: float, den: float) -> float:
+    """ln(num / den) for num, den > 0, also where num / den leaves the float range."""
+    q = _div(num, den)
+    if 0.0 < q < math.inf:
+        return math.log(q)
+    return math.log(num) - math.log(den)
 
 
 def _ln_2l_minus_2(l: int) -> float:
@@ -84,16 +125,19 @@ def theorem1_rough(k: int, m: int, l: int, epsilon: float, gamma: float) -> dict
 
     Returns:
         ``{"M": l / (eps^2 (1-gamma)^4), "steps": k m l / (eps^3 (1-gamma)^6),
-        "numerator": k m l, "vacuous": gamma == 1}`` (``inf`` at gamma = 1).
+        "numerator": k m l, "vacuous": ...}`` (``inf`` at gamma = 1 or beyond the float
+        range; ``vacuous`` is then ``True``).
     """
     k, m, l = (v.positive_int(name, x) for name, x in (("k", k), ("m", m), ("l", l)))
     eps, gam = _check(epsilon, gamma)
     one_minus = 1.0 - gam
+    M = _div(l, _pow(eps, 2)) * _power_inv(one_minus, 4)
+    steps = _div(k * m * l, _pow(eps, 3)) * _power_inv(one_minus, 6)
     return {
-        "M": l / eps**2 * _power_inv(one_minus, 4),
-        "steps": k * m * l / eps**3 * _power_inv(one_minus, 6),
+        "M": M,
+        "steps": steps,
         "numerator": k * m * l,
-        "vacuous": one_minus == 0.0,
+        "vacuous": one_minus == 0.0 or math.isinf(M) or math.isinf(steps),
     }
 
 
@@ -111,24 +155,35 @@ def theorem1_explicit(k: int, m: int, l: int, epsilon: float, delta: float, gamm
         multiplied by the unknown constant C), ``log_factors`` (ln(1/delta),
         ln(1/(eps (1-gamma)))), ``steps_with_logs`` = steps_main times both log factors
         (each at least 1), ``probability`` = 1 - 2 delta, ``optimality`` = 4 eps,
-        ``vacuous``.
+        ``vacuous`` (``True`` where M or a step bound is infinite: at gamma = 1, or beyond
+        the float range).
     """
     k, m, l = (v.positive_int(name, x) for name, x in (("k", k), ("m", m), ("l", l)))
     eps, gam, dl = _check(epsilon, gamma, delta)
     r_max = v.real("r_max", r_max, 0.0, None, low_open=True)
     one_minus = 1.0 - gam
     ln_outcomes = _ln_2l_minus_2(l) if l >= 2 else -math.inf   # l = 1: nothing to estimate
-    ln_pairs = math.log(k * m / dl)
+    ln_pairs = _ln_ratio(k * m, dl)
     if l == 1:
         M: float = 1
     elif one_minus == 0.0:
         M = math.inf
     else:
-        raw = 2 * gam**2 * r_max**2 * (ln_outcomes + ln_pairs) / (eps**2 * one_minus**4)
-        M = max(1, math.ceil(raw))
-    steps_main = k * m * M / eps * _power_inv(one_minus, 2)
-    ln_delta = math.log(1.0 / dl)
-    ln_horizon = math.inf if one_minus == 0.0 else math.log(1.0 / (eps * one_minus))
+        if _NORMAL_LOW < eps < _NORMAL_HIGH and _NORMAL_LOW < r_max < _NORMAL_HIGH:
+            raw = 2 * gam**2 * r_max**2 * (ln_outcomes + ln_pairs) / (eps**2 * one_minus**4)
+        else:
+            # Squares that would leave the float range (R_max ~ 1e300, eps ~ 1e-300): the
+            # same product as (gamma R_max / eps)^2, the ratio taken before it is squared.
+            raw = (2 * _pow(_div(gam * r_max, eps), 2) * (ln_outcomes + ln_pairs)
+                   * _power_inv(one_minus, 4))
+        M = max(1, math.ceil(raw)) if math.isfinite(raw) else math.inf
+    try:
+        steps_main = k * m * M / eps * _power_inv(one_minus, 2)
+    except (OverflowError, ZeroDivisionError):   # an int k m M beyond the float range
+        steps_main = _div(float(k * m) * float(M), eps) * _power_inv(one_minus, 2)
+    ln_delta = _ln_ratio(1.0, dl)
+    ln_horizon = math.inf if one_minus == 0.0 else _ln_ratio(1.0, eps * one_minus) \
+        if eps * one_minus > 0.0 else -(math.log(eps) + math.log(one_minus))
     with_logs = steps_main * max(1.0, ln_delta) * max(1.0, ln_horizon)
     return {
         "M": M,
@@ -139,7 +194,8 @@ def theorem1_explicit(k: int, m: int, l: int, epsilon: float, delta: float, gamm
         "constant": "C (unspecified)",
         "probability": 1.0 - 2.0 * dl,
         "optimality": 4.0 * eps,
-        "vacuous": one_minus == 0.0,
+        "vacuous": (one_minus == 0.0 or math.isinf(M) or math.isinf(steps_main)
+                    or math.isinf(with_logs)),
     }
 
 
@@ -154,7 +210,8 @@ def theorem1(n: int, m: int, k: int, l: int, epsilon: float, delta: float, gamma
     Returns:
         ``{"params": ..., "ram_rmax": {"rough": ..., "explicit": ...}, "rmax": {"rough":
         ..., "explicit": ..., "numerator": n^2 m}, "ratio_rough_steps": Rmax / RAM-Rmax,
-        "vacuous": gamma == 1, "sources": SOURCES}``.
+        "vacuous": any bound infinite (gamma == 1, or beyond the float range), "sources":
+        SOURCES}``.
 
     Examples:
         >>> out = theorem1(69, 4, 16, 5, epsilon=0.1, delta=0.05, gamma=0.9)
@@ -168,14 +225,18 @@ def theorem1(n: int, m: int, k: int, l: int, epsilon: float, delta: float, gamma
                             "explicit": theorem1_explicit(n, m, n, epsilon, delta, gamma, r_max),
                             "numerator": n * n * int(m)}
     a, b = flat["rough"]["steps"], ram["rough"]["steps"]
-    ratio = flat["numerator"] / ram["rough"]["numerator"] if math.isinf(a) else a / b
+    # The same denominators: the ratio of the numerators wherever a quotient of the steps
+    # would leave the normal float range (inf, 0 or subnormal).
+    normal = all(sys.float_info.min <= x < math.inf for x in (a, b))
+    ratio = a / b if normal else flat["numerator"] / ram["rough"]["numerator"]
     return {
         "params": {"n": n, "m": int(m), "k": int(k), "l": int(l), "epsilon": float(epsilon),
                    "delta": float(delta), "gamma": float(gamma), "r_max": float(r_max)},
         "ram_rmax": ram,
         "rmax": flat,
         "ratio_rough_steps": ratio,
-        "vacuous": bool(ram["rough"]["vacuous"]),
+        "vacuous": any(bool(side[form]["vacuous"]) for side in (ram, flat)
+                       for form in ("rough", "explicit")),
         "sources": dict(SOURCES),
     }
 
