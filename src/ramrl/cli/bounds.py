@@ -3,13 +3,21 @@ sample-complexity`` (non-eps-optimal steps counted on an environment)."""
 
 from __future__ import annotations
 
-import json
-
 import click
 
+from ramrl._click import (
+    MAX_M,
+    MAX_MODEL_ACTIONS,
+    MAX_MODEL_SIZE,
+    MAX_R_MAX,
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_STEPS,
+    BoundedInt,
+    FiniteFloat,
+)
 from ramrl._format import fmt_number
-from ramrl._json import jsonable
-from ramrl.cli._base import RamrlCommand
+from ramrl.cli._base import RamrlCommand, echo_json
 
 __all__ = ["bounds", "sample_complexity"]
 
@@ -44,25 +52,30 @@ k m pairs + simulation lemma):
 \b
 Rmax is the same result with k = l = n: numerator n^2 m instead of k m l.
 Combination locks: Omega(m n^2) steps with only kappa or only eta known,
-O(n m k) with both. All bounds are infinite (vacuous) at gamma = 1.
+O(n m k) with both. All bounds are infinite (vacuous) at gamma = 1, and so is
+any bound beyond the float range (about 1.8e308); --json prints infinities
+as null, with "vacuous": true.
 With --env, n, m, k and l are read from the environment's RAM.
 """
 
 
 @click.command("bounds", cls=RamrlCommand, help=_BOUNDS_HELP,
                context_settings={"help_option_names": ["-h", "--help"]})
-@click.option("--states", "-n", type=click.IntRange(min=1), default=None, help="n, states.")
-@click.option("--actions", "-m", type=click.IntRange(min=1), default=None, help="m, actions.")
-@click.option("--types", "-k", type=click.IntRange(min=1), default=None, help="k, types.")
-@click.option("--outcomes", "-l", type=click.IntRange(min=1), default=None,
+@click.option("--states", "-n", type=BoundedInt(1, MAX_MODEL_SIZE), default=None,
+              help="n, states.")
+@click.option("--actions", "-m", type=BoundedInt(1, MAX_MODEL_ACTIONS), default=None,
+              help="m, actions.")
+@click.option("--types", "-k", type=BoundedInt(1, MAX_MODEL_SIZE), default=None,
+              help="k, types.")
+@click.option("--outcomes", "-l", type=BoundedInt(1, MAX_MODEL_SIZE), default=None,
               help="l, outcomes.")
-@click.option("--epsilon", "-e", type=click.FloatRange(min=0, min_open=True), default=0.1,
+@click.option("--epsilon", "-e", type=FiniteFloat(0, MAX_R_MAX, low_open=True), default=0.1,
               show_default=True, help="Accuracy eps.")
-@click.option("--delta", "-d", type=click.FloatRange(0, 1, min_open=True, max_open=True),
+@click.option("--delta", "-d", type=FiniteFloat(0, 1, low_open=True, high_open=True),
               default=0.05, show_default=True, help="Failure probability delta.")
-@click.option("--gamma", "-g", type=click.FloatRange(0, 1), default=0.95, show_default=True,
+@click.option("--gamma", "-g", type=FiniteFloat(0, 1), default=0.95, show_default=True,
               help="Discount gamma.")
-@click.option("--r-max", type=click.FloatRange(min=0, min_open=True), default=1.0,
+@click.option("--r-max", type=FiniteFloat(0, MAX_R_MAX, low_open=True), default=1.0,
               show_default=True, help="R_max of the explicit M.")
 @click.option("--env", "env_id", default=None,
               help="A registered env id (e.g. ramrl/MarbleMaze-v0): fills n, m, k, l.")
@@ -91,7 +104,7 @@ def bounds(states, actions, types, outcomes, epsilon, delta, gamma, r_max, env_i
     out["locks"] = locks
     out["source_of_sizes"] = source
     if as_json:
-        click.echo(json.dumps(jsonable(out), indent=2, allow_nan=False))
+        echo_json(out)
         return
     ram, flat = out["ram_rmax"], out["rmax"]
     click.echo(f"Theorem 1 for n = {n}, m = {m}, k = {k}, l = {l} ({source}); eps = "
@@ -123,7 +136,10 @@ def bounds(states, actions, types, outcomes, epsilon, delta, gamma, r_max, env_i
     ]
     for label, a, b in rows:
         click.echo(f"  {label:46} {fmt_number(a):>18} {fmt_number(b):>18}")
-    if out["vacuous"]:
+    if out["vacuous"] and gamma < 1:
+        click.echo("  note: a bound shown as inf is beyond the float range (about 1.8e308): "
+                   "vacuous; in --json it is null, with \"vacuous\": true")
+    elif out["vacuous"]:
         click.echo("  note: gamma = 1 makes every bound infinite (vacuous); the paper's "
                    "experiments use gamma = 1 with M = 5 (maze) and M = 4 (robot).")
     click.echo(f"  combination locks (steps to first reach the goal): only kappa or only eta "
@@ -138,15 +154,17 @@ def bounds(states, actions, types, outcomes, epsilon, delta, gamma, r_max, env_i
               help="A registered env id that exposes its RAM.")
 @click.option("--agent", type=click.Choice(["ram-rmax", "rmax"]), default="ram-rmax",
               show_default=True)
-@click.option("--M", "M", type=click.IntRange(min=1), default=5, show_default=True,
+@click.option("--M", "M", type=BoundedInt(1, MAX_M), default=5, show_default=True,
               help="Experience threshold.")
-@click.option("--episodes", type=click.IntRange(min=1), default=100, show_default=True)
-@click.option("--max-steps", type=click.IntRange(min=1), default=1_000_000, show_default=True)
-@click.option("--epsilon", "-e", type=click.FloatRange(min=0), default=0.1, show_default=True)
-@click.option("--delta", "-d", type=click.FloatRange(0, 1, min_open=True, max_open=True),
+@click.option("--episodes", type=BoundedInt(1, MAX_RUNS), default=100, show_default=True)
+@click.option("--max-steps", type=BoundedInt(1, MAX_STEPS), default=1_000_000,
+              show_default=True)
+@click.option("--epsilon", "-e", type=FiniteFloat(0, MAX_R_MAX), default=0.1,
+              show_default=True)
+@click.option("--delta", "-d", type=FiniteFloat(0, 1, low_open=True, high_open=True),
               default=0.05, show_default=True)
-@click.option("--gamma", "-g", type=click.FloatRange(0, 1), default=1.0, show_default=True)
-@click.option("--seed", type=click.IntRange(min=0), default=0, show_default=True)
+@click.option("--gamma", "-g", type=FiniteFloat(0, 1), default=1.0, show_default=True)
+@click.option("--seed", type=BoundedInt(0, MAX_SEED), default=0, show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def sample_complexity(env_id, agent, M, episodes, max_steps, epsilon, delta, gamma, seed,
                       as_json) -> None:
@@ -166,7 +184,7 @@ def sample_complexity(env_id, agent, M, episodes, max_steps, epsilon, delta, gam
                                    episodes=episodes, max_steps=max_steps, seed=seed,
                                    r_max=max(kn.r_max, 1e-12))
     if as_json:
-        click.echo(json.dumps(jsonable(rep), indent=2, allow_nan=False))
+        echo_json(rep)
         return
     meas = rep["measured"]
     side = "ram_rmax" if agent == "ram-rmax" else "rmax"
@@ -181,5 +199,6 @@ def sample_complexity(env_id, agent, M, episodes, max_steps, epsilon, delta, gam
                f"rough steps {fmt_number(b['rough']['steps'])}, "
                f"rough M {fmt_number(b['rough']['M'])}, "
                f"explicit M {fmt_number(b['explicit']['M'])}"
-               + ("  (vacuous at gamma = 1)" if rep["bound"]["vacuous"] else ""))
+               + (("  (vacuous at gamma = 1)" if gamma == 1 else "  (vacuous: inf)")
+                  if rep["bound"]["vacuous"] else ""))
     env.close()

@@ -9,7 +9,10 @@ from pathlib import Path
 
 import click
 
-from ramrl.cli._base import RamrlCommand
+from ramrl._click import MAX_WORKERS, Backend, BoundedInt
+from ramrl._files import JSON_MAX_BYTES, read_text_limited
+from ramrl.cli._base import RamrlCommand, echo_json
+from ramrl.errors import ResultsError
 
 __all__ = ["plot", "run"]
 
@@ -18,12 +21,14 @@ __all__ = ["plot", "run"]
 @click.argument("config", type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out", default=None, type=click.Path(file_okay=False),
               help="Results folder [default: results/<config name>].")
-@click.option("--workers", default=None, type=click.IntRange(1))
-@click.option("--backend", default="local", type=click.Choice(["local", "ray"]))
-@click.option("--address", default=None)
-@click.option("--fresh", is_flag=True)
-@click.option("--extend", is_flag=True)
-@click.option("--no-progress", is_flag=True)
+@click.option("--workers", default=None, type=BoundedInt(1, MAX_WORKERS),
+              help="Worker processes [default: all CPUs].")
+@click.option("--backend", default="local", show_default=True, type=Backend(),
+              help="Where units run (ray needs: pip install 'ramrl[ray]').")
+@click.option("--address", default=None, help="Ray cluster address [default: RAY_ADDRESS].")
+@click.option("--fresh", is_flag=True, help="Move an existing results folder aside first.")
+@click.option("--extend", is_flag=True, help="Allow more experiments than the stored run.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 def run(config: str, out: str | None, workers: int | None, backend: str, address: str | None,
         fresh: bool, extend: bool, no_progress: bool, as_json: bool) -> None:
@@ -38,9 +43,11 @@ def run(config: str, out: str | None, workers: int | None, backend: str, address
                        extend=extend, progress=not no_progress)
     data = {"out": str(out_dir), "done": len(report.done), "skipped": len(report.skipped),
             "failed": len(report.failed), "total": report.total}
-    click.echo(json.dumps(data) if as_json else
-               f"{out_dir}: {data['done']} unit(s) run, {data['skipped']} already done, "
-               f"{data['failed']} failed, of {data['total']}")
+    if as_json:
+        echo_json(data, indent=None)
+    else:
+        click.echo(f"{out_dir}: {data['done']} unit(s) run, {data['skipped']} already done, "
+                   f"{data['failed']} failed, of {data['total']}")
     failure = report.failure_message()
     if failure:
         raise click.ClickException(failure)
@@ -62,7 +69,12 @@ def plot(results: str, as_json: bool) -> None:
     manifest = out / "manifest.json"
     env_id = None
     if manifest.exists():
-        env_id = json.loads(manifest.read_text()).get("config", {}).get("env", {}).get("id")
+        text = read_text_limited(manifest, JSON_MAX_BYTES, "manifest",
+                                 lambda msg: ResultsError(f"{manifest}: {msg}"))
+        try:
+            env_id = json.loads(text).get("config", {}).get("env", {}).get("id")
+        except (ValueError, AttributeError):
+            raise ResultsError(f"{manifest}: not a ramrl manifest (invalid JSON)") from None
     if env_id == "ramrl/MarbleMaze-v0":
         from ramrl.studies.figure4 import write_outputs
 
@@ -71,7 +83,7 @@ def plot(results: str, as_json: bool) -> None:
         files = [str(p) for p in plot_learning_curves(episodes, out, v_star=None,
                                                         max_runs=None, stem="curves")]
     if as_json:
-        click.echo(json.dumps({"experiments": counts, "files": files}))
+        echo_json({"experiments": counts, "files": files}, indent=None)
     else:
         for agent, n in counts.items():
             click.echo(f"{agent}: {n} experiment(s)")

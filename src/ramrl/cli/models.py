@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, cast
 import click
 import numpy as np
 
+from ramrl._click import MAX_ABS_REWARD, MAX_BITS, FiniteFloat
 from ramrl.cli._base import RamrlCommand, echo_json, json_number
 from ramrl.planning import evaluate_policy
 from ramrl.planning import solve as solve_model
@@ -33,6 +34,7 @@ if TYPE_CHECKING:
 __all__ = ["show", "size", "solve"]
 
 _ARROW = ("↑", "→", "↓", "←")
+REWARD = FiniteFloat(-MAX_ABS_REWARD, MAX_ABS_REWARD)
 
 
 # -- helpers -------------------------------------------------------------------------------
@@ -98,7 +100,7 @@ def _gap_explanation(measured: dict[str, Any], ram: RAM) -> str:
 
 @click.command(cls=RamrlCommand)
 @click.argument("spec")
-@click.option("--bits", "-B", type=click.FloatRange(min=0, min_open=True), default=32.0,
+@click.option("--bits", "-B", type=FiniteFloat(0, MAX_BITS, low_open=True), default=32.0,
               show_default=True, help="B, bits to write down one transition probability.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def size(spec: str, bits: float, as_json: bool) -> None:
@@ -159,9 +161,9 @@ def _policy_grid(model: _Model, policy: np.ndarray) -> list[str]:
 
 @click.command(cls=RamrlCommand)
 @click.argument("spec")
-@click.option("--gamma", "-g", type=click.FloatRange(0.0, 1.0), default=1.0,
+@click.option("--gamma", "-g", type=FiniteFloat(0.0, 1.0), default=1.0,
               show_default=True, help="Discount factor (the paper uses 1).")
-@click.option("--step-reward", "-r", type=float, default=None,
+@click.option("--step-reward", "-r", type=REWARD, default=None,
               help="Reward of every non-terminal step (default: the model's; paper -0.001).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def solve(spec: str, gamma: float, step_reward: float | None, as_json: bool) -> None:
@@ -228,9 +230,9 @@ def solve(spec: str, gamma: float, step_reward: float | None, as_json: bool) -> 
               help="Output image file (.png, .pdf, .svg).")
 @click.option("--policy", "with_policy", is_flag=True,
               help="Draw the optimal policy as arrows.")
-@click.option("--gamma", "-g", type=click.FloatRange(0.0, 1.0), default=1.0,
+@click.option("--gamma", "-g", type=FiniteFloat(0.0, 1.0), default=1.0,
               show_default=True, help="Discount factor of the drawn policy.")
-@click.option("--step-reward", "-r", type=float, default=None,
+@click.option("--step-reward", "-r", type=REWARD, default=None,
               help="Step reward of the drawn policy (default: the layout's).")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def show(spec: str, out: str, with_policy: bool, gamma: float, step_reward: float | None,

@@ -14,7 +14,6 @@ noise-free ``policy_value`` column, not from the noisy cumulative reward.
 
 from __future__ import annotations
 
-import json
 import os
 from dataclasses import replace
 from pathlib import Path
@@ -24,8 +23,16 @@ import click
 import numpy as np
 import pandas as pd
 
-from ramrl._click import RamrlCommand
-from ramrl._json import jsonable
+from ramrl._click import (
+    MAX_EXPERIMENTS,
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_WORKERS,
+    Backend,
+    BoundedInt,
+    RamrlCommand,
+)
+from ramrl._json import dumps, jsonable
 from ramrl.experiments.config import AgentConfig, EnvConfig, SweepConfig
 
 if TYPE_CHECKING:
@@ -222,19 +229,20 @@ def write_outputs(out_dir: str | Path) -> dict[str, Any]:
 @click.command("figure4", cls=RamrlCommand)
 @click.option("--out", "out", default="results/figure4", show_default=True,
               type=click.Path(file_okay=False), help="Results folder (resumable).")
-@click.option("--experiments", default=10, show_default=True, type=click.IntRange(1),
+@click.option("--experiments", default=10, show_default=True,
+              type=BoundedInt(1, MAX_EXPERIMENTS),
               help="Independent experiments (seeds) per learner; the paper: 10.")
-@click.option("--runs", default=None, type=click.IntRange(1),
+@click.option("--runs", default=None, type=BoundedInt(1, MAX_RUNS),
               help="Runs (episodes) for every learner [default: 500 for RAM-Rmax and Rmax, "
                    "3000 for Q-learning].")
-@click.option("--workers", default=None, type=click.IntRange(1),
+@click.option("--workers", default=None, type=BoundedInt(1, MAX_WORKERS),
               help="Worker processes [default: all CPUs].")
-@click.option("--backend", default="local", show_default=True,
-              type=click.Choice(["local", "ray"]), help="Where units run.")
+@click.option("--backend", default="local", show_default=True, type=Backend(),
+              help="Where units run (ray needs: pip install 'ramrl[ray]').")
 @click.option("--address", default=None, help="Ray cluster address [default: RAY_ADDRESS or "
                                               "a local Ray].")
-@click.option("--seed", "root_seed", default=2007, show_default=True, type=int,
-              help="Root seed of the sweep.")
+@click.option("--seed", "root_seed", default=2007, show_default=True,
+              type=BoundedInt(0, MAX_SEED), help="Root seed of the sweep.")
 @click.option("--fresh", is_flag=True, help="Move an existing results folder aside first.")
 @click.option("--extend", is_flag=True, help="Allow more experiments than the stored run.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
@@ -254,7 +262,7 @@ def command(out: str, experiments: int, runs: int | None, workers: int | None, b
                                backend=backend, address=address, fresh=fresh, extend=extend,
                                progress=not no_progress, root_seed=root_seed)
     if as_json:
-        click.echo(json.dumps(jsonable(result["summary"]), indent=1))
+        click.echo(dumps(result["summary"], indent=1))
     else:
         click.echo(summary_markdown(result["summary"]))
         click.echo("Files: " + ", ".join(result["files"]))

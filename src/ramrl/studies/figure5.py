@@ -25,7 +25,16 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ramrl import _validate as v  # noqa: E402
-from ramrl._click import RamrlCommand  # noqa: E402
+from ramrl._click import (  # noqa: E402
+    MAX_EXPERIMENTS,
+    MAX_M,
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_WORKERS,
+    ROBOT_RESOLUTION,
+    BoundedInt,
+    RamrlCommand,
+)
 from ramrl.studies._robot import (  # noqa: E402
     _COLOUR,
     _LABEL,
@@ -34,7 +43,6 @@ from ramrl.studies._robot import (  # noqa: E402
     _curves,
     _run_units,
     _units,
-    parse_resolution,
     report_claims,
 )
 
@@ -254,21 +262,25 @@ def plot_figure5(episodes: pd.DataFrame, traj: pd.DataFrame, out_dir: str | os.P
 @click.command("figure5", cls=RamrlCommand)
 @click.option("--out", "out_dir", default="results/robot-figure5", show_default=True,
               type=click.Path(file_okay=False), help="Results folder (resumable).")
-@click.option("--experiments", default=10, show_default=True, help="Independent seeds.")
-@click.option("--runs", default=50, show_default=True, help="Runs (episodes) per seed.")
-@click.option("--M", "Ms", multiple=True, type=int, default=(4, 1), show_default=True,
-              help="Knownness thresholds (repeatable).")
-@click.option("--resolution", default="40x40x10", show_default=True,
+@click.option("--experiments", default=10, show_default=True,
+              type=BoundedInt(1, MAX_EXPERIMENTS), help="Independent seeds.")
+@click.option("--runs", default=50, show_default=True, type=BoundedInt(1, MAX_RUNS),
+              help="Runs (episodes) per seed.")
+@click.option("--M", "Ms", multiple=True, type=BoundedInt(1, MAX_M), default=(4, 1),
+              show_default=True, help="Knownness thresholds (repeatable).")
+@click.option("--resolution", default="40x40x10", show_default=True, type=ROBOT_RESOLUTION,
               help="Discretization NXxNYxNH.")
-@click.option("--seed", "root_seed", default=2007, show_default=True, help="Root seed.")
-@click.option("--workers", default=1, show_default=True, help="Parallel processes.")
+@click.option("--seed", "root_seed", default=2007, show_default=True,
+              type=BoundedInt(0, MAX_SEED), help="Root seed.")
+@click.option("--workers", default=1, show_default=True, type=BoundedInt(1, MAX_WORKERS),
+              help="Parallel processes.")
 @click.option("--no-policy-value", is_flag=True, help="Skip the exact policy evaluation.")
 @click.option("--strict", is_flag=True, help="Exit non-zero if a claim does not hold.")
 def command(out_dir, experiments, runs, Ms, resolution, root_seed, workers, no_policy_value,
             strict) -> None:
     """Figure 5 (and 1): RAM-Rmax vs Rmax on the simulated robot, M = 4 and 1, gamma = 1."""
     result = reproduce_figure5(out_dir, experiments=experiments, runs=runs, Ms=Ms,
-                               resolution=parse_resolution(resolution),
+                               resolution=resolution,
                                root_seed=root_seed, workers=workers,
                                policy_value=not no_policy_value, progress=True)
     report_claims(result, strict)

@@ -69,7 +69,17 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 from matplotlib.patches import FancyArrowPatch  # noqa: E402
 
-from ramrl._click import RamrlCommand  # noqa: E402
+from ramrl._click import (  # noqa: E402
+    MAX_EXPERIMENTS,
+    MAX_LOCK_ACTIONS,
+    MAX_LOCK_STATES,
+    MAX_SEED,
+    MAX_STEPS,
+    MAX_WORKERS,
+    BoundedInt,
+    IntList,
+    RamrlCommand,
+)
 from ramrl._format import fmt_number  # noqa: E402
 from ramrl.agents import QLearning, RAMRmax, Rmax  # noqa: E402
 from ramrl.agents.explorer import Explorer, KappaOnlyRmax, eta_only_rmax  # noqa: E402
@@ -596,31 +606,21 @@ def plot_constructions(path: str | os.PathLike, n: int = 8, m: int = 3, i_star: 
 # ---------------------------------------------------------------------------------------
 
 
-def _int_list(ctx, param, value: str) -> tuple[int, ...]:
-    try:
-        out = tuple(int(x) for x in value.replace(" ", "").split(",") if x)
-    except ValueError:
-        raise click.BadParameter(f"expected comma-separated integers, got {value!r}") from None
-    if not out:
-        raise click.BadParameter("expected at least one integer")
-    return out
-
-
 @click.command("lower-bounds", cls=RamrlCommand,
                context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="results/locks",
               show_default=True, help="Results folder.")
-@click.option("--ns", default="8,16,32,64,128,256", show_default=True, callback=_int_list,
-              help="Numbers of states n.")
-@click.option("--ms", default="2,4", show_default=True, callback=_int_list,
+@click.option("--ns", default="8,16,32,64,128,256", show_default=True,
+              type=IntList(3, MAX_LOCK_STATES), help="Numbers of states n.")
+@click.option("--ms", default="2,4", show_default=True, type=IntList(2, MAX_LOCK_ACTIONS),
               help="Numbers of actions m.")
-@click.option("--seeds", type=click.IntRange(min=1), default=10, show_default=True,
+@click.option("--seeds", type=BoundedInt(1, MAX_EXPERIMENTS), default=10, show_default=True,
               help="Seeds per (n, m): a fresh random (i*, j*) each.")
-@click.option("--step-cap", type=click.IntRange(min=1), default=None,
+@click.option("--step-cap", type=BoundedInt(1, MAX_STEPS), default=None,
               help="Per-run step cap (default 10 m n^2 + 100).")
-@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+@click.option("--workers", type=BoundedInt(1, MAX_WORKERS), default=2, show_default=True,
               help="Worker processes (results do not depend on it).")
-@click.option("--root-seed", type=click.IntRange(min=0), default=2007, show_default=True)
+@click.option("--root-seed", type=BoundedInt(0, MAX_SEED), default=2007, show_default=True)
 @click.option("--plot/--no-plot", default=True, show_default=True)
 @click.option("--sample-complexity/--no-sample-complexity", "with_sc", default=True,
               show_default=True, help="Also count non-eps-optimal steps on two small locks.")

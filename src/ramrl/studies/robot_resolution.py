@@ -24,7 +24,16 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from ramrl import _validate as v  # noqa: E402
-from ramrl._click import RamrlCommand  # noqa: E402
+from ramrl._click import (  # noqa: E402
+    MAX_EXPERIMENTS,
+    MAX_M,
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_WORKERS,
+    ROBOT_RESOLUTION,
+    BoundedInt,
+    RamrlCommand,
+)
 from ramrl.studies._robot import (  # noqa: E402
     _COLOUR,
     _LABEL,
@@ -32,7 +41,6 @@ from ramrl.studies._robot import (  # noqa: E402
     DEFAULT_RESOLUTIONS,
     _run_units,
     _units,
-    parse_resolution,
     report_claims,
 )
 
@@ -159,20 +167,25 @@ def plot_resolution(summary: pd.DataFrame, out_dir: str | os.PathLike) -> list[s
 @click.command("robot-resolution", cls=RamrlCommand)
 @click.option("--out", "out_dir", default="results/robot-resolution", show_default=True,
               type=click.Path(file_okay=False), help="Results folder (resumable).")
-@click.option("--resolution", "resolutions", multiple=True,
+@click.option("--resolution", "resolutions", multiple=True, type=ROBOT_RESOLUTION,
               default=("15x15x8", "20x20x10", "30x30x10", "40x40x10", "60x60x16"),
               show_default=True, help="Discretizations NXxNYxNH (repeatable).")
-@click.option("--experiments", default=3, show_default=True, help="Independent seeds.")
-@click.option("--runs", default=50, show_default=True, help="Runs per seed.")
-@click.option("--M", "M", default=4, show_default=True, help="Knownness threshold.")
-@click.option("--seed", "root_seed", default=2007, show_default=True, help="Root seed.")
-@click.option("--workers", default=1, show_default=True, help="Parallel processes.")
+@click.option("--experiments", default=3, show_default=True,
+              type=BoundedInt(1, MAX_EXPERIMENTS), help="Independent seeds.")
+@click.option("--runs", default=50, show_default=True, type=BoundedInt(1, MAX_RUNS),
+              help="Runs per seed.")
+@click.option("--M", "M", default=4, show_default=True, type=BoundedInt(1, MAX_M),
+              help="Knownness threshold.")
+@click.option("--seed", "root_seed", default=2007, show_default=True,
+              type=BoundedInt(0, MAX_SEED), help="Root seed.")
+@click.option("--workers", default=1, show_default=True, type=BoundedInt(1, MAX_WORKERS),
+              help="Parallel processes.")
 @click.option("--strict", is_flag=True, help="Exit non-zero if a claim does not hold.")
 def command(out_dir, resolutions, experiments, runs, M, root_seed, workers,
                      strict) -> None:
     """The resolution study: exploring steps and reward per learner and resolution."""
     result = reproduce_robot_resolution(
-        out_dir, resolutions=[parse_resolution(r) for r in resolutions],
+        out_dir, resolutions=list(resolutions),
         experiments=experiments, runs=runs, M=M, root_seed=root_seed, workers=workers,
         progress=True)
     click.echo(result["summary"].to_string(index=False))
