@@ -33,8 +33,9 @@ from ramrl.errors import RamrlError
 __all__ = ["MAX_ABS_REWARD", "MAX_BITS", "MAX_EXPERIMENTS", "MAX_LOCK_ACTIONS",
            "MAX_LOCK_STATES", "MAX_M", "MAX_MODEL_ACTIONS", "MAX_MODEL_SIZE",
            "MAX_RESOLUTION", "MAX_RESOLUTION_HEADINGS", "MAX_R_MAX", "MAX_RUNS",
-           "MAX_SEED", "MAX_STEPS", "MAX_WORKERS", "ROBOT_RESOLUTION", "Backend", "BoundedInt",
-           "FiniteFloat", "IntList", "RamrlCommand", "RamrlGroup", "clean_errors"]
+           "MAX_SEED", "MAX_STEPS", "MAX_UNITS", "MAX_WORKERS", "ROBOT_RESOLUTION", "Backend",
+           "BoundedInt", "FiniteFloat", "IntList", "RamrlCommand", "RamrlGroup", "check_units",
+           "clean_errors"]
 
 #: Worker processes (``--workers``) of any command.
 MAX_WORKERS = 1024
@@ -64,6 +65,20 @@ MAX_LOCK_ACTIONS = 64
 #: Cells along x or y of the robot's discretization (``--resolution``), and headings.
 MAX_RESOLUTION = 256
 MAX_RESOLUTION_HEADINGS = 64
+#: Units (runs of one learner on one seed and setting) that one command may plan: the
+#: product of its list and count options, checked before the list of units is built.
+MAX_UNITS = 1_000_000
+
+
+def check_units(count: int, how: str) -> None:
+    """Refuse a command whose options multiply to more than :data:`MAX_UNITS` units.
+
+    Raises:
+        click.UsageError: ``count > MAX_UNITS`` (``how`` says which options multiply).
+    """
+    if count > MAX_UNITS:
+        raise click.UsageError(f"{count:,} units ({how}) is more than the limit "
+                               f"MAX_UNITS = {MAX_UNITS:,}; give fewer")
 
 
 class BoundedInt(click.IntRange):

@@ -388,3 +388,15 @@ def test_infinite_bounds_are_null_and_vacuous() -> None:
     assert data["ram_rmax"]["rough"]["steps"] is None
     assert data["ram_rmax"]["explicit"]["M"] is None
 
+
+
+@pytest.mark.parametrize("args", [
+    ["reproduce", "lower-bounds", "--ns", ",".join(["3"] * 64), "--ms", "2,3",
+     "--seeds", "10000"],
+    ["reproduce", "figure5", *["--M", "1"] * 60, "--experiments", "10000"]])
+def test_too_many_units_is_refused_before_any_work(args: list[str], tmp_path: Path) -> None:
+    with pytest.MonkeyPatch.context() as mp:
+        mp.chdir(tmp_path)
+        res = CliRunner().invoke(main, [*args, "--out", str(tmp_path / "out")])
+    assert res.exit_code == 2 and "MAX_UNITS" in res.output, res.output
+    assert not (tmp_path / "out").exists()

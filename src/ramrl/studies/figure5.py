@@ -34,6 +34,7 @@ from ramrl._click import (  # noqa: E402
     ROBOT_RESOLUTION,
     BoundedInt,
     RamrlCommand,
+    check_units,
 )
 from ramrl.studies._robot import (  # noqa: E402
     _COLOUR,
@@ -279,6 +280,8 @@ def plot_figure5(episodes: pd.DataFrame, traj: pd.DataFrame, out_dir: str | os.P
 def command(out_dir, experiments, runs, Ms, resolution, root_seed, workers, no_policy_value,
             strict) -> None:
     """Figure 5 (and 1): RAM-Rmax vs Rmax on the simulated robot, M = 4 and 1, gamma = 1."""
+    check_units(len(Ms) * experiments * len(AGENTS),
+                f"{len(Ms)} M x {experiments} experiments x {len(AGENTS)} learners")
     result = reproduce_figure5(out_dir, experiments=experiments, runs=runs, Ms=Ms,
                                resolution=resolution,
                                root_seed=root_seed, workers=workers,

@@ -79,6 +79,7 @@ from ramrl._click import (  # noqa: E402
     BoundedInt,
     IntList,
     RamrlCommand,
+    check_units,
 )
 from ramrl._format import fmt_number  # noqa: E402
 from ramrl.agents import QLearning, RAMRmax, Rmax  # noqa: E402
@@ -631,6 +632,8 @@ def command(out_dir, ns, ms, seeds, step_cap, workers, root_seed, plot, with_sc)
     setting, writes scaling.parquet / scaling.csv / slopes.csv (and scaling.png), and
     prints the fitted exponents beside the paper's Omega(m n^2) and O(n m k).
     """
+    check_units(len(ns) * len(ms) * seeds * len(LEARNERS),
+                f"{len(ns)} n x {len(ms)} m x {seeds} seeds x {len(LEARNERS)} learners")
     start = time.perf_counter()
     result = run_lower_bounds(out_dir, ns=ns, ms=ms, seeds=seeds, step_cap=step_cap,
                               workers=workers, root_seed=root_seed, plot=plot)

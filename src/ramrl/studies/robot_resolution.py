@@ -33,6 +33,7 @@ from ramrl._click import (  # noqa: E402
     ROBOT_RESOLUTION,
     BoundedInt,
     RamrlCommand,
+    check_units,
 )
 from ramrl.studies._robot import (  # noqa: E402
     _COLOUR,
@@ -184,6 +185,9 @@ def plot_resolution(summary: pd.DataFrame, out_dir: str | os.PathLike) -> list[s
 def command(out_dir, resolutions, experiments, runs, M, root_seed, workers,
                      strict) -> None:
     """The resolution study: exploring steps and reward per learner and resolution."""
+    check_units(len(resolutions) * experiments * len(AGENTS),
+                f"{len(resolutions)} resolutions x {experiments} experiments x "
+                f"{len(AGENTS)} learners")
     result = reproduce_robot_resolution(
         out_dir, resolutions=list(resolutions),
         experiments=experiments, runs=runs, M=M, root_seed=root_seed, workers=workers,
