@@ -132,11 +132,12 @@ class IntList(click.ParamType):
     name = "integers"
 
     def __init__(self, low: int, high: int | tuple[int, ...], *, sep: str = ",",
-                 length: int | None = None, max_items: int = 64) -> None:
+                 length: int | None = None, max_items: int = 64,
+                 form: str | None = None) -> None:
         if isinstance(high, tuple) and len(high) != length:
             raise ValueError("IntList: a tuple of upper ends needs one per item (length)")
         self.low, self.high, self.sep, self.length = low, high, sep, length
-        self.max_items = max_items
+        self.max_items, self.form = max_items, form
 
     def _high(self, i: int) -> int:
         return self.high[i] if isinstance(self.high, tuple) else self.high
@@ -144,9 +145,15 @@ class IntList(click.ParamType):
     def _expected(self) -> str:
         what = f"{self.length} integers" if self.length else "integers"
         example = self.sep.join([str(self.low)] * (self.length or 2))
-        high = "x".join(map(str, self.high)) if isinstance(self.high, tuple) else self.high
-        return f"{what} separated by {self.sep!r} (e.g. {example}), each in [{self.low}, " \
-               f"{high}]"
+        if self.form:
+            what = f"{self.form}: {what}"
+        return f"{what} separated by {self.sep!r} (e.g. {example}), {self.ranges()}"
+
+    def ranges(self) -> str:
+        """The accepted range of each item, for messages and help."""
+        if isinstance(self.high, tuple):
+            return "in " + self.sep.join(f"[{self.low}, {h}]" for h in self.high)
+        return f"each in [{self.low}, {self.high}]"
 
     def convert(self, value: Any, param: click.Parameter | None,
                 ctx: click.Context | None) -> tuple[int, ...]:
@@ -176,13 +183,15 @@ class IntList(click.ParamType):
         return tuple(out)
 
     def get_metavar(self, param: click.Parameter, ctx: click.Context | None = None) -> str:
+        if self.form:
+            return self.form
         n = self.length or 2
         return self.sep.join(["N"] * n) + ("" if self.length else f"{self.sep}...")
 
 
 #: The robot's discretization NXxNYxNH (``--resolution 40x40x10``).
 ROBOT_RESOLUTION = IntList(1, (MAX_RESOLUTION, MAX_RESOLUTION, MAX_RESOLUTION_HEADINGS),
-                           sep="x", length=3)
+                           sep="x", length=3, form="NXxNYxNH")
 
 
 class Backend(click.Choice):

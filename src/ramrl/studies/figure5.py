@@ -270,7 +270,7 @@ def plot_figure5(episodes: pd.DataFrame, traj: pd.DataFrame, out_dir: str | os.P
 @click.option("--M", "Ms", multiple=True, type=BoundedInt(1, MAX_M), default=(4, 1),
               show_default=True, help="Knownness thresholds (repeatable).")
 @click.option("--resolution", default="40x40x10", show_default=True, type=ROBOT_RESOLUTION,
-              help="Discretization NXxNYxNH.")
+              help=f"Discretization NXxNYxNH, {ROBOT_RESOLUTION.ranges()}.")
 @click.option("--seed", "root_seed", default=2007, show_default=True,
               type=BoundedInt(0, MAX_SEED), help="Root seed.")
 @click.option("--workers", default=1, show_default=True, type=BoundedInt(1, MAX_WORKERS),

@@ -612,9 +612,10 @@ def plot_constructions(path: str | os.PathLike, n: int = 8, m: int = 3, i_star: 
 @click.option("--out", "out_dir", type=click.Path(file_okay=False), default="results/locks",
               show_default=True, help="Results folder.")
 @click.option("--ns", default="8,16,32,64,128,256", show_default=True,
-              type=IntList(3, MAX_LOCK_STATES), help="Numbers of states n.")
+              type=IntList(3, MAX_LOCK_STATES),
+              help=f"Numbers of states n, each in [3, {MAX_LOCK_STATES}].")
 @click.option("--ms", default="2,4", show_default=True, type=IntList(2, MAX_LOCK_ACTIONS),
-              help="Numbers of actions m.")
+              help=f"Numbers of actions m, each in [2, {MAX_LOCK_ACTIONS}].")
 @click.option("--seeds", type=BoundedInt(1, MAX_EXPERIMENTS), default=10, show_default=True,
               help="Seeds per (n, m): a fresh random (i*, j*) each.")
 @click.option("--step-cap", type=BoundedInt(1, MAX_STEPS), default=None,

@@ -170,7 +170,8 @@ def plot_resolution(summary: pd.DataFrame, out_dir: str | os.PathLike) -> list[s
               type=click.Path(file_okay=False), help="Results folder (resumable).")
 @click.option("--resolution", "resolutions", multiple=True, type=ROBOT_RESOLUTION,
               default=("15x15x8", "20x20x10", "30x30x10", "40x40x10", "60x60x16"),
-              show_default=True, help="Discretizations NXxNYxNH (repeatable).")
+              show_default=True,
+              help=f"Discretizations NXxNYxNH (repeatable), {ROBOT_RESOLUTION.ranges()}.")
 @click.option("--experiments", default=3, show_default=True,
               type=BoundedInt(1, MAX_EXPERIMENTS), help="Independent seeds.")
 @click.option("--runs", default=50, show_default=True, type=BoundedInt(1, MAX_RUNS),
