@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
 
 import click
 
-from ramrl.cli._base import RamrlCommand
+from ramrl._click import MAX_WORKERS, Backend, BoundedInt
+from ramrl.cli._base import RamrlCommand, echo_json
 
 __all__ = ["plot", "run"]
 
@@ -18,12 +18,14 @@ __all__ = ["plot", "run"]
 @click.argument("config", type=click.Path(exists=True, dir_okay=False))
 @click.option("--out", "out", default=None, type=click.Path(file_okay=False),
               help="Results folder [default: results/<config name>].")
-@click.option("--workers", default=None, type=click.IntRange(1))
-@click.option("--backend", default="local", type=click.Choice(["local", "ray"]))
-@click.option("--address", default=None)
-@click.option("--fresh", is_flag=True)
-@click.option("--extend", is_flag=True)
-@click.option("--no-progress", is_flag=True)
+@click.option("--workers", default=None, type=BoundedInt(1, MAX_WORKERS),
+              help="Worker processes [default: all CPUs].")
+@click.option("--backend", default="local", show_default=True, type=Backend(),
+              help="Where units run (ray needs: pip install 'ramrl[ray]').")
+@click.option("--address", default=None, help="Ray cluster address [default: RAY_ADDRESS].")
+@click.option("--fresh", is_flag=True, help="Move an existing results folder aside first.")
+@click.option("--extend", is_flag=True, help="Allow more experiments than the stored run.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
 @click.option("--json", "as_json", is_flag=True, help="Print the report as JSON.")
 @click.option("--trusted-only", is_flag=True,
               help="Refuse a config that would import code other than ramrl's: a unit_fn "
@@ -50,10 +52,12 @@ def run(config: str, out: str | None, workers: int | None, backend: str, address
     data = {"out": str(out_dir), "done": len(report.done), "skipped": len(report.skipped),
             "failed": len(report.failed), "busy": [list(u) for u in report.busy],
             "total": report.total, "complete": report.complete}
-    click.echo(json.dumps(data) if as_json else
-               f"{out_dir}: {data['done']} unit(s) run, {data['skipped']} already done, "
-               f"{data['failed']} failed, {len(report.busy)} busy in another runner, of "
-               f"{data['total']}")
+    if as_json:
+        echo_json(data, indent=None)
+    else:
+        click.echo(f"{out_dir}: {data['done']} unit(s) run, {data['skipped']} already done, "
+                   f"{data['failed']} failed, {len(report.busy)} busy in another runner, of "
+                   f"{data['total']}")
     busy = report.busy_message()
     if busy and not as_json:
         click.echo(busy, err=True)
@@ -90,10 +94,9 @@ def plot(results: str, as_json: bool) -> None:
         files = [str(p) for p in plot_learning_curves(episodes, out, v_star=None,
                                                         max_runs=None, stem="curves")]
     if as_json:
-        click.echo(json.dumps({"experiments": counts, "files": files,
-                               "complete": incomplete is None, "incomplete": incomplete,
-                               "missing": [list(u) for u in loaded.missing],
-                               "damaged": [list(u) for u in loaded.damaged]}))
+        echo_json({"experiments": counts, "files": files, "complete": incomplete is None,
+                   "incomplete": incomplete, "missing": [list(u) for u in loaded.missing],
+                   "damaged": [list(u) for u in loaded.damaged]}, indent=None)
     else:
         if incomplete is not None:
             click.echo(incomplete)

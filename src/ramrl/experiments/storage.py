@@ -51,6 +51,7 @@ from typing import Any
 
 import pandas as pd
 
+from ramrl._files import JSON_MAX_BYTES, read_text_limited
 from ramrl.errors import ConfigError, ResultsError, ValidationError
 from ramrl.experiments.config import (
     DEFAULT_UNIT_FN,
@@ -677,9 +678,15 @@ class ResultsDir:
                                    f"{_describe_oserror(exc)}") from exc
         return aside
 
+    def _manifest_text(self) -> str:
+        """``manifest.json``'s text, read with the size limit of every JSON file ramrl reads
+        back (a results folder may come from anywhere)."""
+        return read_text_limited(self.manifest_path, JSON_MAX_BYTES, "manifest",
+                                 lambda msg: ResultsError(f"{self.manifest_path}: {msg}"))
+
     def _is_results_folder(self) -> bool:
         try:
-            text = self.manifest_path.read_text(encoding="utf-8")
+            text = self._manifest_text()
         except OSError:
             return False
         try:
@@ -696,7 +703,7 @@ class ResultsDir:
                 if self._claim_is_live(claim):
                     return f"it holds {claim.relative_to(self.path)}"
         with contextlib.suppress(OSError, ValueError, KeyError, TypeError, IndexError):
-            manifest = json.loads(self.manifest_path.read_text(encoding="utf-8"))
+            manifest = json.loads(self._manifest_text())
             last = manifest["history"][-1]
             if (manifest.get("status") == "running" and last.get("host") == self._host
                     and int(last["pid"]) != os.getpid()
@@ -748,7 +755,7 @@ class ResultsDir:
             ResultsError: the manifest exists but is not valid JSON.
         """
         try:
-            text = self.manifest_path.read_text(encoding="utf-8")
+            text = self._manifest_text()
         except FileNotFoundError:
             return None
         except OSError as exc:
