@@ -1,5 +1,6 @@
-"""Learners: RAM-Rmax (the paper's Algorithm 1), Rmax and Q-learning, and the
-combination-lock learners of the paper's "Learning Problems and Analysis" section.
+"""Learners: RAM-Rmax (the paper's Algorithm 1), Rmax and Q-learning, the combination-lock
+learners of the paper's "Learning Problems and Analysis" section, and MetRAMRmax (RAM-Rmax
+that learns the types from candidate features; docs/learned-types.md).
 
 All follow the protocol of :mod:`ramrl.agents.base` (``begin_episode``, ``act``,
 ``observe``, ``state_dict`` / ``load_state_dict``, ``save`` / ``load``).
@@ -7,9 +8,10 @@ All follow the protocol of :mod:`ramrl.agents.base` (``begin_episode``, ``act``,
 
 from ramrl.agents.base import Agent, AgentBase
 from ramrl.agents.explorer import Explorer, KappaOnlyRmax, eta_only_rmax
+from ramrl.agents.met_ram_rmax import MetRAMRmax
 from ramrl.agents.q_learning import QLearning
 from ramrl.agents.ram_rmax import RAMRmax
 from ramrl.agents.rmax import Rmax
 
-__all__ = ["Agent", "AgentBase", "Explorer", "KappaOnlyRmax", "QLearning", "RAMRmax", "Rmax",
-           "eta_only_rmax"]
+__all__ = ["Agent", "AgentBase", "Explorer", "KappaOnlyRmax", "MetRAMRmax", "QLearning",
+           "RAMRmax", "Rmax", "eta_only_rmax"]

@@ -9,6 +9,8 @@ Importing this module registers the Gymnasium ids:
 * ``ramrl/MarbleMaze-v0`` -- the paper's 9x9 marble maze (Figure 3), the shipped layout
   ``marble_maze``, with no time limit (``max_episode_steps=None``: the paper's runs end only
   in a pit or the goal; pass ``max_episode_steps=`` to ``gymnasium.make`` to add one).
+* ``ramrl/MarbleMazeIce-v0`` -- the marble maze with an ice region (``marble_maze_ice``; a
+  cell's type is its wall pattern and its surface; docs/learned-types.md).
 * ``ramrl/CombinationLock-v0`` -- the paper's RAM combination locks (Figure 2):
   ``gymnasium.make("ramrl/CombinationLock-v0", n=..., m=..., variant="eta-known" |
   "kappa-known" | "both-known")`` (:mod:`ramrl.envs.combination_lock`).
@@ -37,12 +39,13 @@ from ramrl.envs.layout import (
     wall_pattern_t,
 )
 from ramrl.envs.registration import model_from_spec, register_envs
-from ramrl.envs.wrappers import RAMWrapper, get_ram
+from ramrl.envs.wrappers import RAMWrapper, get_features, get_ram
 
 __all__ = [
     "GridWorldEnv",
     "Layout",
     "RAMWrapper",
+    "get_features",
     "get_ram",
     "layout_to_ram",
     "layout_names",

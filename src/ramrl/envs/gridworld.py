@@ -77,9 +77,14 @@ class GridWorldEnv(gym.Env[int, int]):
         render_mode: ``None``, ``"ansi"`` (the layout text, ``@`` = agent) or
             ``"rgb_array"`` (an (H, W, 3) uint8 picture).
         step_reward, pit_reward, goal_reward, slip: override the layout's values.
+        noise_features: number of seeded random bit features appended to ``features``.
+        feature_seed: seed of those bits.
 
     Attributes:
         layout: the :class:`Layout`. ram: its :class:`ramrl.RAM`. mdp: ``to_mdp(ram)``.
+        features, feature_names: candidate per-state features for a type learner, an (n, F)
+            int array and F names (:meth:`Layout.features`: the surface label, then
+            distractors that do not affect the dynamics).
         start_state: the start cell's state index.
         state: the current state (or ``None`` before the first reset).
 
@@ -92,7 +97,8 @@ class GridWorldEnv(gym.Env[int, int]):
     def __init__(self, layout: Layout | str | os.PathLike[str] = "russell_norvig",
                  render_mode: str | None = None, *, step_reward: float | None = None,
                  pit_reward: float | None = None, goal_reward: float | None = None,
-                 slip: float | None = None) -> None:
+                 slip: float | None = None, noise_features: int = 0,
+                 feature_seed: int | None = 0) -> None:
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValidationError(f"render_mode must be None or one of "
                                   f"{self.metadata['render_modes']}, got {render_mode!r}")
@@ -100,6 +106,11 @@ class GridWorldEnv(gym.Env[int, int]):
             step_reward=step_reward, pit_reward=pit_reward, goal_reward=goal_reward,
             slip=slip)
         self.ram: RAM = self.layout.ram
+        self.noise_features, self.feature_seed = noise_features, feature_seed
+        if (isinstance(noise_features, bool) or not isinstance(noise_features, int | np.integer)
+                or noise_features < 0):
+            raise ValidationError(f"noise_features must be an integer >= 0, got "
+                                  f"{noise_features!r}")
         self.render_mode = render_mode
         # The ignores: Discrete is typed Space[np.int64], the observations and actions of
         # gym.Env[int, int] are Python ints (which Discrete contains).
@@ -116,6 +127,22 @@ class GridWorldEnv(gym.Env[int, int]):
         self._terminal_states = self.ram.terminal_states
         self._step_reward = self.ram.reward[self.ram.kappa]            # (n, 4)
         self._entry_value = self.ram.terminal_value                    # (n,)
+
+    @cached_property
+    def _features(self) -> tuple[np.ndarray, tuple[str, ...]]:
+        feats, names = self.layout.features(self.noise_features, self.feature_seed)
+        feats.setflags(write=False)
+        return feats, names
+
+    @property
+    def features(self) -> np.ndarray:
+        """(n, F) int: candidate features of each state (built on first use)."""
+        return self._features[0]
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """The F feature names (``surface``, ``row_parity``, ...)."""
+        return self._features[1]
 
     @cached_property
     def mdp(self) -> MDP:

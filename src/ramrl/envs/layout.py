@@ -28,13 +28,14 @@ The layout text format is documented in ``docs/layouts.md`` and in :func:`parse_
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import re
 from collections import deque
 from dataclasses import dataclass, field, replace
 from functools import cached_property
 from importlib import resources
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
@@ -90,9 +91,15 @@ TYPE_NAMES: tuple[str, ...] = tuple(_pattern_name(b) for b in range(16)) + ("pit
 DEFAULTS: dict[str, float] = {
     "step_reward": -0.001, "pit_reward": -1.0, "goal_reward": 1.0, "slip": 0.1,
 }
-_HEADER_KEYS = ("step_reward", "pit_reward", "goal_reward", "slip", "name")
+_HEADER_KEYS = ("step_reward", "pit_reward", "goal_reward", "slip", "name",
+                "default_surface")
 _CELL_CHARS = {".": "regular", "S": "start", "G": "goal", "O": "pit", "#": "blocked"}
 _HEADER_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\s*:\s*(.*?)\s*$")
+#: ``surface i: ice, slip 0.3`` -- a surface legend line (the mark, the name, the slip).
+_SURFACE_RE = re.compile(r"^surface\s+(\S+)\s*:\s*(.*?)\s*$")
+_SURFACE_VALUE_RE = re.compile(r"^([A-Za-z_][A-Za-z0-9_-]*)\s*,\s*slip\s+(\S+)$")
+#: Number of regular (wall-pattern) types per surface.
+N_PATTERNS = 16
 
 #: Russell & Norvig's 4x3 world (AIMA, Figure 17.1) as a layout: the default of
 #: ``ramrl/GridWorld-v0``. The blocked cell is '#', the -1 cell a pit, the +1 cell the goal.
@@ -162,6 +169,11 @@ class Layout:
         name: a display name (header ``name:``, else the file stem).
         source: the file name, or ``"<string>"``.
         text: the grid lines (without the header), as drawn.
+        surfaces: the declared surfaces besides the default one, as ``(mark, name, slip)``
+            (header lines ``surface i: ice, slip 0.3``); empty for a one-surface layout.
+        surface_map: (rows, cols) int, the surface of each cell: 0 the default surface
+            (slip ``slip``), j >= 1 the surface ``surfaces[j - 1]``.
+        default_surface: the default surface's name (header ``default_surface:``).
     """
 
     rows: int
@@ -177,16 +189,111 @@ class Layout:
     name: str = "layout"
     source: str = "<string>"
     text: str = field(default="", repr=False)
+    surfaces: tuple[tuple[str, str, float], ...] = ()
+    surface_map: np.ndarray | None = field(default=None, repr=False)
+    default_surface: str = "default"
 
     def __post_init__(self) -> None:
         set_ = object.__setattr__
-        for key in ("cells", "h_walls", "v_walls"):
+        if self.surface_map is None:
+            set_(self, "surface_map", np.zeros(np.shape(self.cells), dtype=np.int64))
+        for key in ("cells", "h_walls", "v_walls", "surface_map"):
             arr = np.array(getattr(self, key), copy=True)
             arr.setflags(write=False)
             set_(self, key, arr)
         for key in ("step_reward", "pit_reward", "goal_reward"):
             set_(self, key, v.real(key, getattr(self, key)))
         set_(self, "slip", v.real("slip", self.slip, 0.0, 0.5))
+        surfaces = tuple((str(mk), str(nm), v.real(f"slip of surface {nm!r}", p, 0.0, 0.5))
+                         for mk, nm, p in self.surfaces)
+        set_(self, "surfaces", surfaces)
+        smap = cast(np.ndarray, self.surface_map)
+        if smap.shape != np.shape(self.cells) or smap.dtype.kind not in "iu" or (
+                smap.size and not 0 <= int(smap.min()) <= int(smap.max()) <= len(surfaces)):
+            raise ValidationError(f"surface_map must be a ({self.rows}, {self.cols}) int "
+                                  f"array with values in [0, {len(surfaces)}]")
+
+    # -- surfaces --------------------------------------------------------------------------
+    @property
+    def surface_names(self) -> tuple[str, ...]:
+        """The surfaces' names: the default surface first, then those of ``surfaces``."""
+        return (self.default_surface,) + tuple(name for _, name, _ in self.surfaces)
+
+    @property
+    def surface_slips(self) -> tuple[float, ...]:
+        """Each surface's slip, in the order of :attr:`surface_names`."""
+        return (self.slip,) + tuple(p for _, _, p in self.surfaces)
+
+    @cached_property
+    def state_surface(self) -> np.ndarray:
+        """(n,) int: the surface of each state (0 = the default surface)."""
+        cells = self.state_cells
+        out = np.array(cast(np.ndarray, self.surface_map)[cells[:, 0], cells[:, 1]],
+                       dtype=np.int64)
+        out.setflags(write=False)
+        return out
+
+    def features(self, noise_bits: int = 0, seed: int | None = 0
+                 ) -> tuple[np.ndarray, tuple[str, ...]]:
+        """Candidate per-state features for a type learner (see ``docs/learned-types.md``).
+
+        Columns: ``surface`` (the surface index, the only one that affects the dynamics),
+        then distractors that do not: ``row_parity``, ``col_parity``, ``next_to_pit`` (a
+        4-neighbour cell is a pit, walls ignored), ``goal_distance`` (the shortest-path
+        distance to the nearest goal, cut at its quartiles over the regular states into 4
+        values 0..3; unreachable counts as farthest) and ``noise_bits`` seeded random bits
+        ``noise0``, ``noise1``, ...
+
+        Args:
+            noise_bits: number of random bit features (>= 0).
+            seed: seed of the random bits.
+
+        Returns:
+            ``(features, names)``: an (n, 5 + noise_bits) int64 array and the column names.
+        """
+        if (isinstance(noise_bits, bool) or not isinstance(noise_bits, numbers.Integral)
+                or noise_bits < 0):
+            raise ValidationError(f"noise_bits must be an integer >= 0, got {noise_bits!r}")
+        noise_bits = int(noise_bits)
+        cells = self.state_cells
+        rr, cc = cells[:, 0], cells[:, 1]
+        pit = np.pad(self.cells == "O", 1, constant_values=False)
+        near_pit = np.zeros(rr.shape, dtype=bool)
+        for dr, dc in DELTAS:
+            near_pit |= pit[1 + rr + dr, 1 + cc + dc]
+        dist = self._goal_distance()[rr, cc]
+        regular = ~np.isin(self.cells[rr, cc], ("O", "G"))
+        finite = dist[regular & np.isfinite(dist)]
+        edges = (np.quantile(finite, [0.25, 0.5, 0.75]) if finite.size
+                 else np.zeros(3))
+        bucket = np.where(np.isfinite(dist), np.searchsorted(edges, dist, side="right"), 3)
+        cols = [self.state_surface, rr % 2, cc % 2, near_pit.astype(np.int64),
+                np.minimum(bucket, 3)]
+        names = ["surface", "row_parity", "col_parity", "next_to_pit", "goal_distance"]
+        if noise_bits:
+            bits = np.random.default_rng(seed).integers(0, 2, size=(rr.size, noise_bits))
+            cols += list(bits.T)
+            names += [f"noise{i}" for i in range(noise_bits)]
+        return np.stack(cols, axis=1).astype(np.int64), tuple(names)
+
+    def _goal_distance(self) -> np.ndarray:
+        """(rows, cols) float: BFS steps to the nearest goal along open edges (inf if none)."""
+        free = _open_moves(self.cells, self.h_walls, self.v_walls)
+        dist = np.full(self.cells.shape, np.inf)
+        queue: deque[tuple[int, int]] = deque()
+        for r, c in np.argwhere(self.cells == "G"):
+            dist[r, c] = 0.0
+            queue.append((int(r), int(c)))
+        while queue:
+            r, c = queue.popleft()
+            for d in range(4):
+                # An edge open from the neighbour towards (r, c) is open both ways.
+                if free[r, c, d]:
+                    nxt = (r + int(DELTAS[d, 0]), c + int(DELTAS[d, 1]))
+                    if self.cells[nxt] != "O" and dist[nxt] == np.inf:
+                        dist[nxt] = dist[r, c] + 1.0
+                        queue.append(nxt)
+        return dist
 
     # -- derived ---------------------------------------------------------------------------
     @cached_property
@@ -254,10 +361,40 @@ class Layout:
 
 
 # -- parsing -------------------------------------------------------------------------------
+def _surface_line(raw: str, stripped: str, surfaces: dict[str, tuple[str, float, int]],
+                  source: str, line: int) -> None:
+    """Parse a legend line ``surface i: ice, slip 0.3`` into ``surfaces[mark]``."""
+    col = len(raw) - len(raw.lstrip()) + 1
+    match = _SURFACE_RE.match(stripped)
+    if match is None:
+        raise LayoutError("a surface line must read 'surface <mark>: <name>, slip <p>' (e.g. "
+                          "'surface i: ice, slip 0.3')", source=source, line=line, column=col)
+    mark, value = match.group(1), match.group(2)
+    mark_col = col + match.start(1)
+    if len(mark) != 1 or not ("a" <= mark <= "z"):
+        raise LayoutError(f"a surface mark must be one lowercase letter a-z, found {mark!r}",
+                          source=source, line=line, column=mark_col)
+    if mark in surfaces:
+        raise LayoutError(f"surface mark {mark!r} declared twice (first on line "
+                          f"{surfaces[mark][2]})", source=source, line=line, column=mark_col)
+    vmatch = _SURFACE_VALUE_RE.match(value)
+    value_col = col + match.start(2)
+    if vmatch is None:
+        raise LayoutError(f"surface {mark!r}: expected '<name>, slip <p>' (e.g. 'ice, slip "
+                          f"0.3'), found {value!r}", source=source, line=line,
+                          column=value_col)
+    name = vmatch.group(1)
+    if any(name == other for other, _, _ in surfaces.values()):
+        raise LayoutError(f"surface name {name!r} declared twice", source=source, line=line,
+                          column=value_col)
+    slip = _header_value("slip", vmatch.group(2), source, line, value_col + vmatch.start(2))
+    surfaces[mark] = (name, float(slip), line)
+
+
 def _header_value(key: str, raw: str, source: str, line: int, column: int) -> float | str:
-    if key == "name":
+    if key in ("name", "default_surface"):
         if not raw:
-            raise LayoutError("header 'name' needs a value", source=source, line=line,
+            raise LayoutError(f"header {key!r} needs a value", source=source, line=line,
                               column=column)
         return raw
     try:
@@ -306,13 +443,16 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
                           source=source)
     lines = text.splitlines()
     header: dict[str, Any] = {}
+    surfaces: dict[str, tuple[str, float, int]] = {}      # mark -> (name, slip, line)
     i = 0
     while i < len(lines):
         raw = lines[i]
         stripped = raw.strip()
         if stripped.startswith("+"):
             break
-        if stripped and not stripped.startswith("#"):
+        if re.match(r"surface\s", stripped):
+            _surface_line(raw, stripped, surfaces, source, i + 1)
+        elif stripped and not stripped.startswith("#"):
             match = _HEADER_RE.match(stripped)
             col = len(raw) - len(raw.lstrip()) + 1
             if match is None:
@@ -362,6 +502,8 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
                   f"lines", len(grid) - 1, 0)
     R, C = len(grid) // 2, width // 2
     cells = np.empty((R, C), dtype="<U1")
+    marks = list(surfaces)
+    surface_map = np.zeros((R, C), dtype=np.int64)
     h_walls = np.zeros((R + 1, C), dtype=bool)
     v_walls = np.zeros((R, C + 1), dtype=bool)
     for gr, line in enumerate(grid):
@@ -372,9 +514,19 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
                 if ch != "+":
                     raise err(f"expected '+' at a corner, found {ch!r}", gr, gc)
             elif not even_r and not even_c:
-                if ch not in _CELL_CHARS:
+                if ch in surfaces:
+                    # A regular cell on a declared surface.
+                    surface_map[gr // 2, gc // 2] = marks.index(ch) + 1
+                    ch = "."
+                elif ch not in _CELL_CHARS:
+                    declared = ", ".join(map(repr, marks))
+                    hint = (f" or a surface mark declared in the header ({declared})"
+                            if marks else "")
+                    if "a" <= ch <= "z":
+                        hint += (f"; a lowercase letter marks a surface only after a header "
+                                 f"line 'surface {ch}: <name>, slip <p>'")
                     raise err(f"unknown cell character {ch!r}; expected one of "
-                              f"{', '.join(repr(c) for c in _CELL_CHARS)}", gr, gc)
+                              f"{', '.join(repr(c) for c in _CELL_CHARS)}{hint}", gr, gc)
                 cells[gr // 2, gc // 2] = ch
             else:
                 want = "-" if even_r else "|"
@@ -411,9 +563,16 @@ def parse_layout(text: str, source: str = "<string>", name: str | None = None) -
             raise err("goal unreachable from the start (following open edges, without "
                       "passing through a pit or goal, ignoring slip)", 2 * r + 1, 2 * c + 1)
     params = {k: val for k, val in header.items() if k != "name"}
+    used = set(np.unique(surface_map).tolist())
+    for j, mark in enumerate(marks, start=1):
+        if j not in used:
+            raise LayoutError(f"surface {mark!r} ({surfaces[mark][0]}) is declared but marks "
+                              f"no cell", source=source, line=surfaces[mark][2])
     return Layout(rows=R, cols=C, cells=cells, h_walls=h_walls, v_walls=v_walls,
                   start=start, name=str(header.get("name", name or "layout")),
-                  source=source, text="\n".join(grid) + "\n", **params)
+                  source=source, text="\n".join(grid) + "\n",
+                  surfaces=tuple((mk, surfaces[mk][0], surfaces[mk][1]) for mk in marks),
+                  surface_map=surface_map, **params)
 
 
 def _open_moves(cells: np.ndarray, h_walls: np.ndarray, v_walls: np.ndarray) -> np.ndarray:
@@ -484,21 +643,29 @@ def layout_to_ram(layout: Layout) -> RAM:
     open_n = free[rr, cc]                                           # (n, 4)
     pattern = ((~open_n) * WALL_BITS).sum(axis=1)
     chars = layout.cells[rr, cc]
-    kappa = np.where(chars == "O", PIT, np.where(chars == "G", GOAL, pattern))
+    # Surface j >= 1 shifts a regular cell's type past pit and goal: 18 + 16 (j - 1) +
+    # pattern, so that a one-surface layout keeps exactly the paper's 18 types.
+    surface = layout.state_surface
+    regular = np.where(surface > 0, GOAL + 1 + N_PATTERNS * (surface - 1) + pattern, pattern)
+    kappa = np.where(chars == "O", PIT, np.where(chars == "G", GOAL, regular))
     eta = np.full((n, 5), -1, dtype=np.int64)
     index = layout.state_index
     for d, (dr, dc) in enumerate(DELTAS):
         ok = open_n[:, d]
         eta[ok, d] = index[rr[ok] + dr, cc[ok] + dc]
     eta[:, STAY] = np.arange(n)
-    reward = np.full((18, 4), layout.step_reward)
+    k = GOAL + 1 + N_PATTERNS * len(layout.surfaces)
+    reward = np.full((k, 4), layout.step_reward)
     reward[PIT] = layout.pit_reward
     reward[GOAL] = layout.goal_reward
-    terminal = np.zeros(18, dtype=bool)
+    terminal = np.zeros(k, dtype=bool)
     terminal[[PIT, GOAL]] = True
-    return RAM(kappa=kappa, t=wall_pattern_t(layout.slip), eta=eta, reward=reward,
-               terminal=terminal, action_names=ACTION_NAMES, type_names=TYPE_NAMES,
-               outcome_names=OUTCOME_NAMES)
+    t = np.concatenate([wall_pattern_t(layout.slip)]
+                       + [wall_pattern_t(p)[:N_PATTERNS] for _, _, p in layout.surfaces])
+    names = TYPE_NAMES + tuple(f"{TYPE_NAMES[b]}/{nm}" for _, nm, _ in layout.surfaces
+                               for b in range(N_PATTERNS))
+    return RAM(kappa=kappa, t=t, eta=eta, reward=reward, terminal=terminal,
+               action_names=ACTION_NAMES, type_names=names, outcome_names=OUTCOME_NAMES)
 
 
 def _layout_dir():

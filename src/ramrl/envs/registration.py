@@ -66,6 +66,10 @@ def register_envs() -> None:
     if "ramrl/MarbleMaze-v0" not in gym.registry:
         gym.register(id="ramrl/MarbleMaze-v0", entry_point=entry,
                      kwargs={"layout": "marble_maze"}, max_episode_steps=None)
+    if "ramrl/MarbleMazeIce-v0" not in gym.registry:
+        # The marble maze with an ice region (docs/learned-types.md).
+        gym.register(id="ramrl/MarbleMazeIce-v0", entry_point=entry,
+                     kwargs={"layout": "marble_maze_ice"}, max_episode_steps=None)
     if "ramrl/CombinationLock-v0" not in gym.registry:
         gym.register(id="ramrl/CombinationLock-v0",
                      entry_point="ramrl.envs.combination_lock:CombinationLockEnv",

@@ -40,7 +40,7 @@ from ramrl.ram import RAM, to_mdp
 if TYPE_CHECKING:
     from ramrl.mdp import MDP
 
-__all__ = ["RAMWrapper", "get_ram"]
+__all__ = ["RAMWrapper", "get_features", "get_ram"]
 
 
 def get_ram(env: gym.Env) -> RAM:
@@ -64,6 +64,41 @@ def get_ram(env: gym.Env) -> RAM:
     return ram
 
 
+def get_features(env: gym.Env) -> tuple[np.ndarray, tuple[str, ...]]:
+    """The candidate per-state features of an environment, for a type learner.
+
+    Looks for ``features`` (an (n, F) int array) and ``feature_names`` on the outermost
+    wrapper that has them, else on ``env.unwrapped`` (grid worlds, the robot,
+    :class:`RAMWrapper` with ``features=``).
+
+    Returns:
+        ``(features, names)``.
+
+    Raises:
+        ValidationError: the environment exposes no features.
+    """
+    found: dict[str, Any] = {}
+    for attr in ("features", "feature_names"):
+        value = None
+        if isinstance(env, gym.Env):
+            try:
+                value = env.get_wrapper_attr(attr)
+            except AttributeError:
+                value = None
+        if value is None:
+            value = getattr(getattr(env, "unwrapped", env), attr, None)
+        found[attr] = value
+    feats, names = found["features"], found["feature_names"]
+    if feats is None:
+        raise ValidationError(f"{env!r} exposes no features (expected attributes 'features', "
+                              f"an (n, F) int array, and 'feature_names'); pass them to "
+                              f"RAMWrapper(features=..., feature_names=...)")
+    feats = np.asarray(feats)
+    if names is None:
+        names = tuple(f"f{i}" for i in range(feats.shape[1] if feats.ndim == 2 else 0))
+    return feats, tuple(str(x) for x in names)
+
+
 class RAMWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     """Wrap a discrete Gymnasium env with a user-supplied RAM (see the module docstring).
 
@@ -79,6 +114,11 @@ class RAMWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
         expose_on_unwrapped: also set ``env.unwrapped.ram`` (default ``True``) so that code
             reading ``env.unwrapped.ram`` works; skipped if the base env already has a
             ``ram`` attribute. :func:`get_ram` works either way.
+        features: optional (n, F) non-negative int array of candidate per-state features
+            for a type learner (:class:`ramrl.agents.MetRAMRmax`), with ``feature_names``.
+            With features, ``kappa`` may be ``None``: the RAM then has one type per state,
+            ``reward`` is r(s, a) with shape (n, m) and ``terminal`` is per state (n,).
+        feature_names: F names (default ``f0``, ``f1``, ...).
 
     Attributes:
         ram: the RAM. mdp: ``to_mdp(ram)`` (needs t).
@@ -91,14 +131,19 @@ class RAMWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
     def __init__(self, env: gym.Env, ram: RAM | None = None, *, kappa: Any = None,
                  t: Any = None, eta: Any = None, reward: Any = None, terminal: Any = None,
                  action_names: Any = None, type_names: Any = None, outcome_names: Any = None,
-                 expose_on_unwrapped: bool = True) -> None:
+                 expose_on_unwrapped: bool = True, features: Any = None,
+                 feature_names: Any = None) -> None:
         # Recorded so that env.spec can re-create the wrapped env (gymnasium's check_env
         # and Gymnasium vector envs do).
         gym.utils.RecordConstructorArgs.__init__(
             self, ram=ram, kappa=kappa, t=t, eta=eta, reward=reward, terminal=terminal,
             action_names=action_names, type_names=type_names, outcome_names=outcome_names,
-            expose_on_unwrapped=expose_on_unwrapped)
+            expose_on_unwrapped=expose_on_unwrapped, features=features,
+            feature_names=feature_names)
         gym.Wrapper.__init__(self, env)
+        if ram is None and kappa is None and features is not None and eta is not None:
+            # No type function: one type per state; the learner finds the types.
+            kappa = np.arange(np.shape(eta)[0])
         arrays = {"kappa": kappa, "eta": eta, "reward": reward, "terminal": terminal}
         if ram is None:
             missing = [k for k, val in arrays.items() if val is None]
@@ -127,6 +172,17 @@ class RAMWrapper(gym.Wrapper, gym.utils.RecordConstructorArgs):
             raise ValidationError(f"the RAM has {ram.n_actions} actions but action_space is "
                                   f"{act}")
         self.ram: RAM = ram
+        self.features: np.ndarray | None = None
+        self.feature_names: tuple[str, ...] | None = None
+        if features is not None:
+            feats = v.int_array("features", features, (ram.n_states, None))
+            if feats.size and feats.min() < 0:
+                raise ValidationError(f"features must be non-negative integers, found "
+                                      f"{int(feats.min())}")
+            names = (tuple(f"f{i}" for i in range(feats.shape[1])) if feature_names is None
+                     else v.names("feature_names", feature_names, feats.shape[1]))
+            feats.setflags(write=False)
+            self.features, self.feature_names = feats, names
         self._state: int | None = None
         if expose_on_unwrapped and not hasattr(env.unwrapped, "ram"):
             # ramrl's attribute, set on a foreign env: not in gym.Env's type.

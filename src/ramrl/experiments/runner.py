@@ -31,7 +31,7 @@ import numpy as np
 
 import ramrl.envs  # noqa: F401  (registers the ramrl/... Gymnasium ids in workers)
 from ramrl._linalg import solve_mmatrix
-from ramrl.agents import QLearning, RAMRmax, Rmax
+from ramrl.agents import MetRAMRmax, QLearning, RAMRmax, Rmax
 from ramrl.agents.q_learning import q_act, q_update
 from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step
 from ramrl.errors import ConfigError, ValidationError
@@ -41,14 +41,16 @@ from ramrl.ram import RAM
 __all__ = ["AGENT_KINDS", "make_agent", "policy_value", "run_episodes"]
 
 #: Agent kinds an experiment config can name, and the classes they build.
-AGENT_KINDS = {"ram-rmax": RAMRmax, "rmax": Rmax, "q-learning": QLearning}
+AGENT_KINDS = {"ram-rmax": RAMRmax, "rmax": Rmax, "q-learning": QLearning,
+               "met-ram-rmax": MetRAMRmax}
 
 
-def make_agent(kind: str, ram: RAM, params: dict[str, Any], seed: Any):
+def make_agent(kind: str, ram: RAM, params: dict[str, Any], seed: Any, env: Any = None):
     """Build a learner of ``kind`` for an environment with model ``ram``.
 
     RAM-Rmax gets the environment's kappa, eta, reward and terminal types (what the paper's
-    learner is told); Rmax gets the flat reward and terminal states; Q-learning only sizes.
+    learner is told); Rmax gets the flat reward and terminal states; Q-learning only sizes;
+    MetRAMRmax gets eta, rewards, terminal states and the features of ``env`` (not kappa).
     """
     try:
         cls = AGENT_KINDS[kind]
@@ -56,6 +58,8 @@ def make_agent(kind: str, ram: RAM, params: dict[str, Any], seed: Any):
         raise ConfigError(f"unknown agent kind {kind!r}; expected one of "
                           f"{sorted(AGENT_KINDS)}") from None
     try:
+        if env is not None and hasattr(cls, "from_env"):
+            return cls.from_env(env, seed=seed, **params)
         return cls.from_ram(ram, seed=seed, **params)
     except TypeError as exc:
         raise ConfigError(f"bad parameters for agent kind {kind!r}: {exc}") from None
@@ -422,7 +426,8 @@ def run_unit(spec: Any, progress: Callable[[int], None] | None = None):
     if ram is None:
         raise ValidationError(f"environment {spec.env.id!r} exposes no RAM (env.unwrapped.ram)"
                               f"; wrap it in ramrl.envs.RAMWrapper")
-    agent = make_agent(spec.agent.kind, ram, dict(spec.agent.params), seeds.agent_rng())
+    agent = make_agent(spec.agent.kind, ram, dict(spec.agent.params), seeds.agent_rng(),
+                       env=env)
     rows = run_episodes(env, agent, spec.agent.episodes, env_seed=seeds.env_seed,
                         max_episode_steps=spec.env.max_episode_steps,
                         on_episode=(lambda _e: progress(1)) if progress else None)

@@ -1,0 +1,685 @@
+"""MetRAMRmax: RAM-Rmax that learns the type function from candidate features.
+
+The paper's future work ("learning state types from perceptual experience", Leffler,
+Littman & Edmunds, AAAI 2007, Conclusion), done the way its authors did next: Diuk, Li &
+Leffler, "The Adaptive k-Meteorologists Problem and Its Application to Structure Learning
+and Feature Selection in Reinforcement Learning" (ICML 2009). The learner is given eta,
+r(s, a), the terminal states and an (n, F) integer array of candidate features of each
+state, **not** kappa. Each *hypothesis* (a "meteorologist") is a feature subset S with
+|S| <= D; it defines the type function
+
+    kappa_S(s) = (the eta signature of s, the values of s's features in S),
+
+where the eta signature is the set of outcomes o with eta(s, o) = -1 (on grid worlds: the
+wall pattern, which eta reveals with zero samples). Every hypothesis keeps its own outcome
+counts t_S(kappa_S(s), a, o). The listing (Algorithm 1 of the paper, with the
+meteorologists' changes marked *), and where each line lives here::
+
+    1-2   t_S(c, a, o) <- 0 for every hypothesis S *      __init__ (counts_: (H, K, m, l))
+    3-4   Q(s, a) <- r_max                                __init__ (Q_)
+    7     s' <- TakeAction(argmax_a Q(s_cur, a))          act (ties: the agent's RNG, as
+                                                          RAM-Rmax)
+    *     test the survivors' predictions of s'           _observe -> _test (below)
+    8-10  t_S(kappa_S(s), a, o) += 1 for every S and     _observe (split among several
+          the o with eta(s, o) = s'                        matching outcomes, like RAM-Rmax)
+    11-17 plan on the RAM whose kappa joins the           _rebuild (the join), _refresh
+          survivors' partitions (and the reward and       (t and known of one action),
+          terminal classes); t from the finest            ramrl.planning's compiled solver
+          survivor's counts; (s, a) known iff *every*      (ram_solve_dense / value
+          survivor has >= M samples of (kappa_S(s), a)    iteration, as RAM-Rmax)
+          and their predictions agree within epsilon *
+
+**Knownness** (the meteorologists' KWIK rule). (s, a) is known iff every surviving
+hypothesis S has z_S(kappa_S(s), a) >= M and the survivors' estimates agree:
+sum_o (max_S p_S(o) - min_S p_S(o)) <= epsilon, a bound on every pairwise L1 distance
+(so it is slightly stricter than "pairwise L1 <= epsilon"). Unknown pairs are valued r_max
+(line 14). With one hypothesis the rule is RAM-Rmax's z >= M, and MetRAMRmax chooses
+exactly RAM-Rmax's actions (a test checks this).
+
+**Elimination** (a sequential likelihood-ratio test). Before counting a sample (s, a, s'),
+every hypothesis i with z_i >= M predicts P_i(s') = sum_{o: eta(s, o) = s'} q_i(o), with
+q_i the Krichevsky-Trofimov estimate (t_i + 1/2) / (z_i + l_s / 2) over the l_s outcomes
+possible at s (never 0, so the log is finite). For each ordered pair (i, j) of predicting
+hypotheses whose plain estimates disagree, ||p_i - p_j||_1 > epsilon, the learner adds
+
+    Lambda[i, j] += ln P_j(s') - ln P_i(s'),
+
+and eliminates i as soon as Lambda[i, j] >= beta for a surviving j (or the challenger,
+below), with
+
+    beta = ln(N_pairs / delta),   N_pairs = H (H - 1 + [challenger]).
+
+*Derivation.* If hypothesis i were correct and predicted the true distribution,
+exp(Lambda[i, j]) over the selected samples would be a non-negative martingale with mean 1
+for any predictable q_j and any predictable choice of the samples (the selection, "both
+predict and disagree", is fixed before s' is seen). Ville's inequality gives
+P(sup_t Lambda[i, j] >= ln(1/delta')) <= delta' at all times at once (no union over time),
+and a union bound over the N_pairs ordered pairs gives probability <= delta that a correct
+hypothesis is ever eliminated. The learner's q_i are estimates, not the truth, so the
+bound is approximate; the false-elimination rate is measured in the tests
+(tests/agents/test_met_ram_rmax.py) and in docs/learned-types.md. Each disagreeing sample
+adds at most ln((z + l/2) / (1/2)) in absolute value; in a deterministic world where the
+wrong hypothesis pools two equally visited contexts, each adds about ln 2, so elimination
+takes about beta / ln 2 disagreeing samples (9.8 / 0.69 = 15 at H = 6, delta = 0.05).
+
+**When the truth is not among the hypotheses** (D too small, the relevant feature
+missing), every hypothesis pools states with different dynamics, and the survivors may
+agree with each other on a wrong model. The *challenger* (``challenger=True``, default) is
+the per-state model (Rmax's: kappa(s) = s, always correct): it takes part in the
+elimination test as a j (it is never eliminated and never needed for knownness), so a
+hypothesis whose pooled prediction is worse than the per-state estimates, by the same
+margin beta, is eliminated. When no hypothesis survives the learner *falls back* to the
+per-state model (known iff the state's own count reaches M: Rmax's exploration) and says
+so in ``fallback_`` / ``fallback_step_``; it never keeps planning with a refuted pooled
+model. Pairs where survivors keep disagreeing simply stay unknown (valued r_max).
+
+Diagnostics: ``hypotheses_`` (feature-index tuples) and :meth:`hypothesis_names`,
+``eliminated_step_`` (H,) (the step each was eliminated, -1 if alive), ``survivors_``,
+:meth:`survivors_at`, ``best_hypothesis_`` (the survivor with the least evidence against
+it, ties to fewer features), ``fallback_``, ``disagreements_`` and ``llr_``.
+
+Choices left open by the scheme, as parameters: ``epsilon`` (agreement, L1), ``delta``
+(confidence of the test), ``M``, ``D``, ``V`` (values a feature may take), ``hypotheses``
+(an explicit list instead of all subsets with |S| <= D) and ``challenger``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import numbers
+import time
+from collections.abc import Sequence
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from ramrl import _validate as v
+from ramrl.agents.base import (
+    AgentBase,
+    check_close,
+    check_counts,
+    check_no_plus_inf,
+    check_range,
+    check_scalar_range,
+)
+from ramrl.agents.ram_rmax import greedy_action
+from ramrl.errors import ShapeError, StateError, ValidationError
+from ramrl.planning.kernels import ram_backup, ram_solve_dense, ram_value_iteration
+from ramrl.planning.solvers import DENSE_MAX, TIE_TOL, policy_iteration
+from ramrl.ram import RAM
+
+__all__ = ["MetRAMRmax", "parse_hypotheses"]
+
+_PLANNERS = ("policy-iteration", "value-iteration")
+
+
+def parse_hypotheses(spec: str | Sequence[Sequence[int | str]] | None,
+                     names: Sequence[str], D: int) -> list[tuple[int, ...]]:
+    """The hypotheses as sorted feature-index tuples.
+
+    Args:
+        spec: ``None`` (every subset with |S| <= D, by size, then lexicographically), a
+            sequence of subsets (feature indices or names), or the canonical string form
+            ``"-;0;1;0+1"`` (``-`` the empty set; what ``get_params`` returns).
+        names: the F feature names.
+        D: the largest subset size when ``spec`` is ``None``.
+
+    Raises:
+        ValidationError: no hypotheses, an unknown feature, or a duplicate.
+    """
+    F = len(names)
+    if spec is None:
+        return [S for d in range(D + 1) for S in itertools.combinations(range(F), d)]
+    if isinstance(spec, str):
+        spec = [[] if part.strip() in ("-", "") else part.split("+")
+                for part in spec.split(";")] if spec.strip() else []
+    out: list[tuple[int, ...]] = []
+    for k, S in enumerate(spec):
+        if isinstance(S, str | int | np.integer):
+            S = [S]
+        idx = []
+        for f in S:
+            if isinstance(f, str) and f.strip().lstrip("-").isdigit():
+                f = int(f)
+            if isinstance(f, str):
+                if f not in names:
+                    raise ValidationError(f"hypotheses[{k}]: unknown feature {f!r}; expected "
+                                          f"one of {list(names)}")
+                idx.append(list(names).index(f))
+            elif isinstance(f, numbers.Integral) and not isinstance(f, bool) and 0 <= f < F:
+                idx.append(int(f))
+            else:
+                raise ValidationError(f"hypotheses[{k}]: {f!r} is not a feature index in "
+                                      f"[0, {F}) or a feature name")
+        key = tuple(sorted(set(idx)))
+        if key in out:
+            raise ValidationError(f"hypotheses[{k}] = {key} is given twice")
+        out.append(key)
+    if not out:
+        raise ValidationError("hypotheses is empty: a type learner needs at least one "
+                              "hypothesis (a feature subset)")
+    return out
+
+
+def _xlogx(x: np.ndarray) -> np.ndarray:
+    """x ln x with 0 ln 0 = 0."""
+    return np.where(x > 0, x * np.log(np.where(x > 0, x, 1.0)), 0.0)
+
+
+def _canonical(hyps: list[tuple[int, ...]]) -> str:
+    return ";".join("+".join(map(str, S)) if S else "-" for S in hyps)
+
+
+class MetRAMRmax(AgentBase):
+    """RAM-Rmax with the type function learned from candidate features (module docstring).
+
+    Args:
+        eta: (n, l) int, the next state of each outcome, -1 where it cannot occur.
+        reward: (n, m) float, r(s, a); for terminal states, reward[s, 0] is the value of
+            entering s (the ramrl convention, :mod:`ramrl.ram`).
+        terminal: (n,) bool, the terminal states.
+        features: (n, F) non-negative int, the candidate features; each takes < V values.
+        feature_names: F names (default ``f0``, ``f1``, ...).
+        r_max: the largest reward (the optimistic value of unknown pairs).
+        M: samples every survivor needs of (kappa_S(s), a) before (s, a) can be known.
+        D: the largest feature subset of a hypothesis (0 <= D <= F).
+        V: the most values a feature may take (default 4).
+        epsilon: agreement threshold, L1 (default 0.2).
+        delta: confidence of the elimination test (default 0.05).
+        hypotheses: explicit feature subsets instead of all with |S| <= D (indices or
+            names; see :func:`parse_hypotheses`).
+        challenger: use the per-state model as a challenger in the test (default True).
+        gamma: discount in [0, 1] (default 1).
+        seed: seed or ``numpy.random.Generator`` for tie-breaking.
+        planner: "policy-iteration" or "value-iteration" (default: as RAM-Rmax).
+        tol, max_iter: planner tolerance and iteration cap.
+
+    Attributes (learned state):
+        counts_: (H, K, m, l) outcome counts of each hypothesis' types; z_ (H, K, m).
+        state_counts_, state_z_: (n, m, l) and (n, m), the per-state (challenger) counts.
+        llr_: (H, H + 1) the test statistics Lambda (column H: the challenger).
+        disagreements_: (H, H + 1) the number of samples on which each pair disagreed.
+        eliminated_step_: (H,) int, the step at which each hypothesis was eliminated (-1
+            alive).
+        Q_, V_, policy_: the current plan. kappa_join_, t_join_, known_join_: its RAM.
+
+    Raises:
+        ValidationError / ShapeError: bad arrays or parameters (features of the wrong
+            shape, non-integer, negative or with more than V values; D > F; no hypotheses).
+    """
+
+    _model_params: ClassVar[tuple[str, ...]] = (
+        "eta", "reward", "terminal", "features", "r_max", "M", "D", "V", "epsilon", "delta",
+        "hypotheses", "challenger", "gamma")
+    _run_params: ClassVar[tuple[str, ...]] = ("feature_names", "seed", "planner", "tol",
+                                              "max_iter")
+
+    def __init__(self, eta, reward, terminal, features, *,
+                 feature_names: Sequence[str] | str | None = None, r_max: float, M: int = 5,
+                 D: int = 1, V: int = 4, epsilon: float = 0.2, delta: float = 0.05,
+                 hypotheses: str | Sequence[Sequence[int | str]] | None = None,
+                 challenger: bool = True, gamma: float = 1.0,
+                 seed: int | np.random.Generator | None = None,
+                 planner: Literal["policy-iteration", "value-iteration"] | None = None,
+                 tol: float = 1e-10, max_iter: int = 100_000) -> None:
+        self.eta, self.reward, self.terminal, self.features = eta, reward, terminal, features
+        self.feature_names = feature_names
+        self.r_max, self.M, self.D, self.V = r_max, M, D, V
+        self.epsilon, self.delta, self.hypotheses = epsilon, delta, hypotheses
+        self.challenger, self.gamma, self.seed = challenger, gamma, seed
+        self.planner, self.tol, self.max_iter = planner, tol, max_iter
+        self._setup()
+
+    @classmethod
+    def from_ram(cls, ram: RAM, features: Any = None, feature_names: Any = None,
+                 **kwargs: Any) -> MetRAMRmax:
+        """Build from a RAM's eta, per-state rewards and terminal states -- *not* its kappa
+        -- and the candidate features (required)."""
+        if features is None:
+            raise ValidationError("MetRAMRmax needs features= (an (n, F) int array); "
+                                  "ramrl.envs.get_features(env) returns an env's")
+        return cls(ram.eta, ram.reward[ram.kappa], ram.terminal_states, features,
+                   feature_names=feature_names, **kwargs)
+
+    @classmethod
+    def from_env(cls, env: Any, **kwargs: Any) -> MetRAMRmax:
+        """Build from an environment's RAM (eta, rewards, terminal) and its features."""
+        from ramrl.envs.wrappers import get_features, get_ram
+
+        feats, names = get_features(env)
+        return cls.from_ram(get_ram(env), feats, names, **kwargs)
+
+    def get_params(self) -> dict[str, Any]:
+        """As :meth:`AgentBase.get_params`, with ``feature_names`` joined by ``|`` (so that
+        checkpoints store it as JSON; ``hypotheses`` is kept in its canonical string form,
+        see :func:`parse_hypotheses`)."""
+        params = super().get_params()
+        params["feature_names"] = "|".join(self.feature_names_)
+        return params
+
+    # -- setup -----------------------------------------------------------------------------
+    def _setup(self) -> None:
+        self._r_max = v.real("r_max", self.r_max)
+        self._M = v.positive_int("M", self.M)
+        self._V = v.positive_int("V", self.V)
+        self._epsilon = v.real("epsilon", self.epsilon, 0.0, 2.0)
+        self._delta = v.real("delta", self.delta, 0.0, 1.0, low_open=True)
+        if self._delta >= 1.0:
+            raise ValidationError(f"delta must be in (0, 1), got {self._delta}")
+        self._gamma = v.real("gamma", self.gamma, 0.0, 1.0)
+        v.real("tol", self.tol, 0.0, None, low_open=True)
+        v.positive_int("max_iter", self.max_iter)
+        if not isinstance(self.challenger, bool | np.bool_):
+            raise ValidationError(f"challenger must be a bool, got {self.challenger!r}")
+        if self.planner is not None and self.planner not in _PLANNERS:
+            raise ValidationError(f"planner must be one of {_PLANNERS}, got {self.planner!r}")
+        eta = v.int_array("eta", self.eta, (None, None), low=0, allow=-1)
+        n, l = eta.shape
+        if n == 0 or l == 0:
+            raise ShapeError(f"eta must be (n, l) with n, l >= 1, got {eta.shape}")
+        if eta.max() >= n:
+            raise ValidationError(f"eta has a next state {int(eta.max())} >= n = {n}")
+        reward = v.float_array("reward", self.reward, (n, None))
+        m = reward.shape[1]
+        term = v.bool_array("terminal", self.terminal, (n,))
+        if term.all():
+            raise ValidationError("every state is terminal: nothing to learn")
+        feats = np.asarray(self.features)
+        if feats.ndim != 2 or feats.shape[0] != n:
+            raise ShapeError(f"features must be an (n, F) = ({n}, F) array (one row per "
+                             f"state), got shape {feats.shape}")
+        if feats.dtype.kind not in "iu":
+            raise ValidationError(f"features must hold integers (feature values), got dtype "
+                                  f"{feats.dtype}")
+        feats = feats.astype(np.int64)
+        F = feats.shape[1]
+        if F and feats.min() < 0:
+            s, f = (int(i) for i in np.argwhere(feats < 0)[0])
+            raise ValidationError(f"features must be non-negative, got features[{s}, {f}] = "
+                                  f"{int(feats[s, f])}")
+        if isinstance(self.feature_names, str):
+            names = tuple(self.feature_names.split("|")) if self.feature_names else ()
+        elif self.feature_names is None:
+            names = tuple(f"f{i}" for i in range(F))
+        else:
+            names = tuple(str(x) for x in self.feature_names)
+        if len(names) != F:
+            raise ShapeError(f"feature_names must have {F} names (one per column of "
+                             f"features), got {len(names)}")
+        for f in range(F):
+            values = np.unique(feats[:, f])
+            if values.size > self._V or (values.size and values.max() >= self._V):
+                raise ValidationError(
+                    f"feature {names[f]!r} takes {values.size} values up to "
+                    f"{int(values.max())}; at most V = {self._V} values 0..{self._V - 1} "
+                    f"are allowed (raise V, or re-code the feature)")
+        if (isinstance(self.D, bool) or not isinstance(self.D, numbers.Integral)
+                or self.D < 0):
+            raise ValidationError(f"D must be an integer >= 0, got {self.D!r}")
+        if self.D > F:
+            raise ValidationError(f"D = {self.D} is larger than the number of features F = "
+                                  f"{F}: a hypothesis has at most F features")
+        self.feature_names_ = names
+        self.hypotheses_ = parse_hypotheses(self.hypotheses, names, int(self.D))
+        if self.hypotheses is not None:
+            # Kept in the canonical string form, which checkpoints store and compare.
+            self.hypotheses = _canonical(self.hypotheses_)
+        H = len(self.hypotheses_)
+        self.n_states, self.n_actions, self.n_outcomes = n, m, l
+        self.n_hypotheses = H
+        self._eta = eta
+        self._eta_safe = np.where(eta < 0, np.arange(n)[:, None], eta)
+        self._possible = eta >= 0
+        self._term = term
+        self._term_value = np.where(term, reward[:, 0], 0.0)
+        self._reward = reward
+        live = ~term
+        if (reward[live] > self._r_max).any():
+            raise ValidationError(f"reward has entries above r_max = {self._r_max}")
+        # kappa_S for every hypothesis: unique rows of (eta signature, features in S).
+        sig = np.unique(self._possible, axis=0, return_inverse=True)[1].reshape(-1)
+        kappa_h = np.empty((H, n), dtype=np.int64)
+        for h, S in enumerate(self.hypotheses_):
+            rows = np.column_stack([sig, feats[:, list(S)]]) if S else sig[:, None]
+            kappa_h[h] = np.unique(rows, axis=0, return_inverse=True)[1].reshape(-1)
+        self._kappa_h = kappa_h
+        self.n_types_ = kappa_h.max(axis=1) + 1                         # (H,)
+        K = int(self.n_types_.max())
+        # Reward / terminal classes that every join keeps apart.
+        self._reward_class = np.unique(np.column_stack([reward, term]), axis=0,
+                                       return_inverse=True)[1].reshape(-1)
+        n_pairs = H * (H - 1 + (1 if self.challenger else 0))
+        self.beta_ = math.log(max(n_pairs, 1) / self._delta)
+        if self.planner is None:
+            ssp = self._gamma < 1.0 or bool((reward[live] < 0).all())
+            self._planner_code = 0 if ssp else 1
+        else:
+            self._planner_code = _PLANNERS.index(self.planner)
+            if (self._planner_code == 0 and self._gamma == 1.0
+                    and not (reward[live] < 0).all()):
+                raise ValidationError("planner='policy-iteration' at gamma = 1 needs every "
+                                      "non-terminal reward to be negative; use "
+                                      "planner='value-iteration'")
+        self.rng_ = v.generator("seed", self.seed)
+        self.counts_ = np.zeros((H, K, m, l))
+        self.z_ = np.zeros((H, K, m))
+        self.state_counts_ = np.zeros((n, m, l))
+        self.state_z_ = np.zeros((n, m))
+        self.sel_counts_ = np.zeros((H, H + 1, K, m, l))
+        self.sel_z_ = np.zeros((H, H + 1, K, m))
+        self.log_forecast_ = np.zeros((H, H + 1))
+        self.log_max_lik_ = np.zeros((H, H + 1))
+        self.disagreements_ = np.zeros((H, H + 1))
+        self.eliminated_step_ = np.full(H, -1, dtype=np.int64)
+        self.Q_ = np.full((n, m), self._r_max)                           # line 4
+        self.Q_[term] = self._term_value[term, None]
+        self.V_ = self.Q_.max(axis=1)
+        self.policy_ = np.zeros(n, dtype=np.int64)
+        self.steps_ = 0
+        self.fallback_step_ = -1
+        self.plan_calls_ = 0
+        self.plan_iterations_ = 0
+        self.plan_seconds_ = 0.0
+        self._episode_open = False
+        self._rebuild()
+
+    # -- the model the planner sees --------------------------------------------------------
+    def _rebuild(self) -> None:
+        """The join of the survivors' partitions with the reward and terminal classes, and
+        its t and known for every action."""
+        alive = np.flatnonzero(self.eliminated_step_ < 0)
+        self._alive = alive
+        if alive.size:
+            rows = np.column_stack([self._kappa_h[alive].T, self._reward_class])
+            _, rep, kj = np.unique(rows, axis=0, return_index=True, return_inverse=True)
+            # The finest survivor (most types; ties: the first) supplies t.
+            self._finest = int(alive[np.argmax(self.n_types_[alive])])
+        else:
+            kj, rep = np.arange(self.n_states), np.arange(self.n_states)
+            self._finest = -1
+        order = np.argsort(rep, kind="stable")      # classes numbered by first state
+        relabel = np.empty_like(order)
+        relabel[order] = np.arange(order.size)
+        self.kappa_join_ = relabel[np.asarray(kj).reshape(-1)]
+        self._rep = np.asarray(rep)[order]
+        K = self._rep.size
+        self.reward_join_ = self._reward[self._rep]
+        self.t_join_ = np.zeros((K, self.n_actions, self.n_outcomes))
+        self.known_join_ = np.zeros((K, self.n_actions), dtype=bool)
+        self._terminal_join = self._term[self._rep]
+        for a in range(self.n_actions):
+            self._refresh(a)
+        self._structure = None
+
+    def _refresh(self, a: int) -> None:
+        """t and known of action a for every join class (lines 13-14 with the * rule)."""
+        rep = self._rep
+        if self._finest < 0:                          # fallback: the per-state model
+            z = self.state_z_[rep, a]
+            counts = self.state_counts_[rep, a]
+            known = z >= self._M
+        else:
+            alive = self._alive
+            types = self._kappa_h[alive][:, rep]                        # (Ha, K)
+            counts_h = self.counts_[alive[:, None], types, a]           # (Ha, K, l)
+            z_h = self.z_[alive[:, None], types, a]                     # (Ha, K)
+            f = int(np.flatnonzero(alive == self._finest)[0])
+            counts, z = counts_h[f], z_h[f]
+            known = (z_h >= self._M).all(axis=0)
+            if alive.size > 1:
+                p = np.divide(counts_h, z_h[..., None], out=np.zeros_like(counts_h),
+                              where=z_h[..., None] > 0)
+                known &= (p.max(axis=0) - p.min(axis=0)).sum(axis=-1) <= self._epsilon
+        t = np.divide(counts, z[:, None], out=np.zeros_like(counts), where=z[:, None] > 0)
+        has = z > 0
+        self.t_join_[has, a] = t[has]
+        self.known_join_[:, a] = known & ~self._terminal_join
+
+    # -- diagnostics -----------------------------------------------------------------------
+    @property
+    def llr_(self) -> np.ndarray:
+        """(H, H + 1): the test statistics Lambda[i, j] (column H: the challenger)."""
+        return self.log_forecast_ - self.log_max_lik_
+
+    @property
+    def survivors_(self) -> np.ndarray:
+        """(H,) bool: the hypotheses not eliminated."""
+        return self.eliminated_step_ < 0
+
+    @property
+    def fallback_(self) -> bool:
+        """True when every hypothesis is eliminated: the learner uses the per-state model."""
+        return not bool(self.survivors_.any())
+
+    def survivors_at(self, step: int) -> int:
+        """How many hypotheses survived the first ``step`` steps."""
+        e = self.eliminated_step_
+        return int(((e < 0) | (e > step)).sum())
+
+    @property
+    def best_hypothesis_(self) -> int:
+        """The surviving hypothesis with the least evidence against it (the smallest
+        max_j Lambda[i, j] over the alive j and the challenger; ties: fewer features, then
+        the first), or -1 in fallback."""
+        alive = np.flatnonzero(self.survivors_)
+        if not alive.size:
+            return -1
+        cols = np.append(alive, self.n_hypotheses) if self.challenger else alive
+        worst = self.llr_[np.ix_(alive, cols)].max(axis=1)
+        sizes = np.array([len(self.hypotheses_[h]) for h in alive])
+        return int(alive[np.lexsort((alive, sizes, worst))[0]])
+
+    def hypothesis_names(self, h: int) -> tuple[str, ...]:
+        """The feature names of hypothesis ``h`` (``()`` for the walls-only hypothesis)."""
+        return tuple(self.feature_names_[f] for f in self.hypotheses_[h])
+
+    @property
+    def known_pairs_(self) -> int:
+        """Known (state, action) pairs of non-terminal states."""
+        return int((self.known_join_[self.kappa_join_] & ~self._term[:, None]).sum())
+
+    @property
+    def pairs_(self) -> int:
+        """Non-terminal (state, action) pairs."""
+        return int((~self._term).sum() * self.n_actions)
+
+    # -- protocol --------------------------------------------------------------------------
+    def _begin(self, obs: int) -> None:
+        v.index("obs", obs, self.n_states, error=ValidationError)
+
+    def _act(self, obs: int) -> int:
+        s = v.index("obs", obs, self.n_states, error=ValidationError)
+        return int(greedy_action(self.Q_, s, self.rng_, TIE_TOL))
+
+    def _observe(self, obs: int, action: int, reward: float, next_obs: int,
+                 terminated: bool, truncated: bool, info: dict | None) -> None:
+        s = v.index("obs", obs, self.n_states, error=ValidationError)
+        a = v.index("action", action, self.n_actions)
+        s2 = v.index("next_obs", next_obs, self.n_states, error=ValidationError)
+        r = v.real("reward", reward)
+        if r > self._r_max + 1e-12 * max(1.0, abs(self._r_max)):
+            raise ValidationError(f"reward {r} is above r_max = {self._r_max}: Rmax's "
+                                  f"optimism needs r_max to bound every reward")
+        if self._term[s]:
+            raise StateError(f"observe() from terminal state {s}: the episode had ended")
+        match = self._eta[s] == s2
+        j = int(match.sum())
+        if j == 0:
+            raise ValidationError(f"transition {s} -> {s2} under action {a} matches no outcome "
+                                  f"of eta[{s}] = {self._eta[s].tolist()}: the given eta is "
+                                  f"wrong for this environment")
+        self.steps_ += 1
+        start = time.perf_counter()
+        eliminated = self._test(s, a, match)
+        # Lines 8-10, for every hypothesis and the per-state model.
+        add = match / j
+        H = self.n_hypotheses
+        types = self._kappa_h[:, s]
+        self.counts_[np.arange(H), types, a] += add
+        self.z_[np.arange(H), types, a] += 1.0
+        self.state_counts_[s, a] += add
+        self.state_z_[s, a] += 1.0
+        old_known = self.known_join_.copy()
+        if eliminated:
+            if self.fallback_ and self.fallback_step_ < 0:
+                self.fallback_step_ = self.steps_
+            self._rebuild()
+            replan, proper = True, False
+        else:
+            self._refresh(a)
+            if self._finest < 0:
+                touched = self._rep == s
+            else:
+                f = self._finest
+                touched = self._kappa_h[f, self._rep] == self._kappa_h[f, s]
+            changed = not np.array_equal(old_known, self.known_join_)
+            replan = changed or bool((old_known[touched, a] | self.known_join_[touched, a]
+                                      ).any())
+            proper = not changed
+        if replan:
+            self._replan(proper, time.perf_counter() - start)
+
+    def _test(self, s: int, a: int, match: np.ndarray) -> bool:
+        """The elimination test of the module docstring on sample (s, a, s'); True if a
+        hypothesis was eliminated."""
+        alive = np.flatnonzero(self.eliminated_step_ < 0)
+        H = self.n_hypotheses
+        cols = np.append(alive, H) if self.challenger else alive
+        types = self._kappa_h[alive, s]
+        counts = np.concatenate([self.counts_[alive, types, a],
+                                 self.state_counts_[s, a][None]])[:cols.size]
+        z = np.concatenate([self.z_[alive, types, a], self.state_z_[s, a][None]])[:cols.size]
+        pred = z >= self._M
+        if pred.sum() < 2:
+            return False
+        idx = np.flatnonzero(pred)
+        c, zz = counts[idx], z[idx]
+        p = c / zz[:, None]
+        poss = self._possible[s]
+        q = (c + 0.5 * poss) / (zz[:, None] + 0.5 * poss.sum())
+        log_q = np.log((q * match).sum(axis=1))            # ln q_j(s') of each predictor
+        disagree = np.abs(p[:, None, :] - p[None, :, :]).sum(axis=-1) > self._epsilon
+        who = cols[idx]                         # hypothesis (or challenger H) of each entry
+        disagree &= (who < H)[:, None]          # the challenger is never the tested i
+        if not disagree.any():
+            return False
+        pi, pj = np.nonzero(disagree)
+        ri, rj = who[pi], who[pj]
+        ctx = self._kappa_h[ri, s]
+        add = match / match.sum()
+        # ln of i's maximised likelihood of its selected samples: sum_o c ln(c / z), updated
+        # by the sample's increment.
+        c_sel = self.sel_counts_[ri, rj, ctx, a]                       # (P, l)
+        z_sel = self.sel_z_[ri, rj, ctx, a]                            # (P,)
+        gain = (_xlogx(c_sel + add) - _xlogx(c_sel)).sum(axis=1) - (
+            _xlogx(z_sel + 1.0) - _xlogx(z_sel))
+        self.log_max_lik_[ri, rj] += gain
+        self.log_forecast_[ri, rj] += log_q[pj]
+        self.sel_counts_[ri, rj, ctx, a] += add
+        self.sel_z_[ri, rj, ctx, a] += 1.0
+        self.disagreements_[ri, rj] += 1.0
+        stat = self.llr_[np.ix_(alive, cols)]
+        out = (stat >= self.beta_).any(axis=1)
+        if out.any():
+            self.eliminated_step_[alive[out]] = self.steps_
+            return True
+        return False
+
+    def _replan(self, still_proper: bool, seconds: float) -> None:
+        """Lines 11-17 on the join RAM, with ramrl.planning's solvers (as RAM-Rmax)."""
+        t0 = time.perf_counter()
+        if still_proper and np.isneginf(self.V_).any():
+            still_proper = False
+        if self.n_states <= DENSE_MAX:
+            if self._planner_code == 0:
+                iters, ok = ram_solve_dense(
+                    self.policy_, self.kappa_join_, self._eta_safe, self.t_join_,
+                    self.reward_join_, self._term, self._term_value, self._gamma,
+                    self.known_join_, self._r_max, TIE_TOL, self.Q_, self.V_, still_proper,
+                    self.tol, int(self.max_iter))
+            else:
+                iters, delta = ram_value_iteration(
+                    self.V_, self.kappa_join_, self._eta_safe, self.t_join_,
+                    self.reward_join_, self._term, self._term_value, self._gamma,
+                    self.known_join_, self._r_max, self.tol, int(self.max_iter), True)
+                ok = delta <= self.tol
+                ram_backup(self.V_, self.kappa_join_, self._eta_safe, self.t_join_,
+                           self.reward_join_, self._term, self._term_value, self._gamma,
+                           self.known_join_, self._r_max, self.Q_)
+        else:
+            if self._structure is None:
+                self._structure = RAM(self.kappa_join_, None, self._eta, self.reward_join_,
+                                      self._terminal_join)
+            plan = policy_iteration(self._structure, gamma=self._gamma,
+                                    policy0=self.policy_, t=self.t_join_,
+                                    known=self.known_join_, r_max=self._r_max,
+                                    max_iter=self.max_iter)
+            self.Q_[:], self.V_[:], self.policy_[:] = plan.Q, plan.V, plan.policy
+            iters, ok = plan.iterations, plan.converged
+        if not ok:
+            raise ValidationError("the planner did not converge; raise max_iter or tol")
+        self.plan_calls_ += 1
+        self.plan_iterations_ += int(iters)
+        self.plan_seconds_ += seconds + time.perf_counter() - t0
+
+    # -- state -----------------------------------------------------------------------------
+    def _array_state(self) -> dict[str, np.ndarray]:
+        return {"counts": self.counts_, "z": self.z_, "state_counts": self.state_counts_,
+                "state_z": self.state_z_, "sel_counts": self.sel_counts_,
+                "sel_z": self.sel_z_, "log_forecast": self.log_forecast_,
+                "log_max_lik": self.log_max_lik_, "disagreements": self.disagreements_,
+                "eliminated_step": self.eliminated_step_, "Q": self.Q_, "V": self.V_,
+                "policy": self.policy_}
+
+    def _scalar_state(self) -> dict[str, Any]:
+        return {"steps": self.steps_, "fallback_step": self.fallback_step_,
+                "plan_calls": self.plan_calls_, "plan_iterations": self.plan_iterations_,
+                "plan_seconds": self.plan_seconds_}
+
+    def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
+        for key, arr in arrays.items():
+            getattr(self, f"{key}_")[...] = arr
+        self.steps_ = int(scalars["steps"])
+        self.fallback_step_ = int(scalars["fallback_step"])
+        self.plan_calls_ = int(scalars["plan_calls"])
+        self.plan_iterations_ = int(scalars["plan_iterations"])
+        self.plan_seconds_ = float(scalars["plan_seconds"])
+        self._rebuild()
+
+    def _check_values(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any],
+                      model: dict[str, Any], fail) -> None:
+        """Counts >= 0 summing to z (per hypothesis and per state), finite test statistics,
+        elimination steps and counters that fit the step count, policy in range."""
+        check_counts(fail, "counts", arrays["counts"], False)
+        check_counts(fail, "z", arrays["z"])
+        check_close(fail, "z", arrays["z"], arrays["counts"].sum(axis=3),
+                    "the sum of counts over outcomes")
+        check_counts(fail, "state_counts", arrays["state_counts"], False)
+        check_counts(fail, "state_z", arrays["state_z"])
+        check_close(fail, "state_z", arrays["state_z"], arrays["state_counts"].sum(axis=2),
+                    "the sum of state_counts over outcomes")
+        check_counts(fail, "sel_counts", arrays["sel_counts"], False)
+        check_counts(fail, "sel_z", arrays["sel_z"])
+        check_close(fail, "sel_z", arrays["sel_z"], arrays["sel_counts"].sum(axis=4),
+                    "the sum of sel_counts over outcomes")
+        check_no_plus_inf(fail, "log_forecast", arrays["log_forecast"], finite=True)
+        check_no_plus_inf(fail, "log_max_lik", arrays["log_max_lik"], finite=True)
+        check_range(fail, "log_forecast", arrays["log_forecast"], -np.inf, 0.0)
+        check_range(fail, "log_max_lik", arrays["log_max_lik"], -np.inf, 1e-9)
+        check_counts(fail, "disagreements", arrays["disagreements"])
+        check_close(fail, "disagreements", arrays["disagreements"],
+                    arrays["sel_z"].sum(axis=(2, 3)), "the number of selected samples")
+        steps = scalars["steps"]
+        check_scalar_range(fail, "steps", steps, 0)
+        check_range(fail, "eliminated_step", arrays["eliminated_step"], -1, steps)
+        if arrays["state_z"].sum() > steps + 1e-6:
+            fail("steps", f"= {steps}, fewer than the {arrays['state_z'].sum():g} samples "
+                          f"counted in state_z")
+        for key in ("Q", "V"):
+            check_no_plus_inf(fail, key, arrays[key])
+        check_range(fail, "policy", arrays["policy"], 0, self.n_actions - 1)
+        check_scalar_range(fail, "fallback_step", scalars["fallback_step"], -1, steps)
+        check_scalar_range(fail, "plan_calls", scalars["plan_calls"], 0, steps)
+        check_scalar_range(fail, "plan_iterations", scalars["plan_iterations"], 0)
+        check_scalar_range(fail, "plan_seconds", scalars["plan_seconds"], 0.0)
