@@ -36,31 +36,46 @@ sum_o (max_S p_S(o) - min_S p_S(o)) <= epsilon, a bound on every pairwise L1 dis
 (line 14). With one hypothesis the rule is RAM-Rmax's z >= M, and MetRAMRmax chooses
 exactly RAM-Rmax's actions (a test checks this).
 
-**Elimination** (a sequential likelihood-ratio test). Before counting a sample (s, a, s'),
-every hypothesis i with z_i >= M predicts P_i(s') = sum_{o: eta(s, o) = s'} q_i(o), with
-q_i the Krichevsky-Trofimov estimate (t_i + 1/2) / (z_i + l_s / 2) over the l_s outcomes
-possible at s (never 0, so the log is finite). For each ordered pair (i, j) of predicting
-hypotheses whose plain estimates disagree, ||p_i - p_j||_1 > epsilon, the learner adds
+**Elimination** (an anytime-valid likelihood-ratio test). Before counting a sample
+(s, a, s'), every hypothesis j with z_j(kappa_j(s), a) >= M *predicts*: its plain estimate
+p_j = t_j / z_j, and its forecast q_j(s') = sum_{o: eta(s, o) = s'} q_j(o) with q_j the
+Krichevsky-Trofimov estimate (t_j + 1/2) / (z_j + l_s / 2) over the l_s outcomes possible
+at s (never 0). For each ordered pair (i, j) of predicting hypotheses whose estimates
+disagree, ||p_i - p_j||_1 > epsilon, the sample is *selected* for (i, j), and
 
-    Lambda[i, j] += ln P_j(s') - ln P_i(s'),
+    Lambda[i, j] = sum over the samples selected for (i, j) of ln q_j(s')
+                   - ln max_theta L_i(theta; those samples),
 
-and eliminates i as soon as Lambda[i, j] >= beta for a surviving j (or the challenger,
-below), with
+where the second term is the log of the largest likelihood that any model of i's form
+(one outcome distribution per (kappa_i type, action)) gives to the selected samples,
+sum_ctx sum_o c ln(c / z) over their counts ``sel_counts_[i, j]``. Hypothesis i is
+eliminated as soon as Lambda[i, j] >= beta for a surviving j (or the challenger, below):
 
     beta = ln(N_pairs / delta),   N_pairs = H (H - 1 + [challenger]).
 
-*Derivation.* If hypothesis i were correct and predicted the true distribution,
-exp(Lambda[i, j]) over the selected samples would be a non-negative martingale with mean 1
-for any predictable q_j and any predictable choice of the samples (the selection, "both
-predict and disagree", is fixed before s' is seen). Ville's inequality gives
-P(sup_t Lambda[i, j] >= ln(1/delta')) <= delta' at all times at once (no union over time),
-and a union bound over the N_pairs ordered pairs gives probability <= delta that a correct
-hypothesis is ever eliminated. The learner's q_i are estimates, not the truth, so the
-bound is approximate; the false-elimination rate is measured in the tests
-(tests/agents/test_met_ram_rmax.py) and in docs/learned-types.md. Each disagreeing sample
-adds at most ln((z + l/2) / (1/2)) in absolute value; in a deterministic world where the
-wrong hypothesis pools two equally visited contexts, each adds about ln 2, so elimination
-takes about beta / ln 2 disagreeing samples (9.8 / 0.69 = 15 at H = 6, delta = 0.05).
+*Derivation.* Let i be correct (its partition is at least as fine as the true kappa) and
+p* the true model. (1) For any forecaster q_j computed from the past and any selection
+rule fixed before s' is seen (both hold: the selection uses only counts), the product of
+q_j(s') / p*(s') over the selected samples is a non-negative martingale with mean 1, so by
+Ville's inequality P(sup_t sum ln q_j - ln p* >= beta') <= exp(-beta') at all times at
+once (no union over time). (2) p* is one of i's models, so p*(selected samples) <=
+max_theta L_i(theta; selected samples). Hence Lambda[i, j] >= beta' implies the event in
+(1), and a union bound over the N_pairs ordered pairs gives probability <= delta that a
+correct hypothesis is ever eliminated. Nothing here assumes that i's own estimates are
+accurate (the maximised likelihood upper-bounds the truth's), so the bound holds for every
+M; with outcomes split among several matching ones (``eta(s, o1) = eta(s, o2)``) the
+fractional counts make it approximate. It deviates from Diuk, Li & Leffler's test (squared
+loss of the two predictions on the disagreeing samples) in using the likelihood, which gives
+this clean anytime guarantee; the "compare only where they disagree by more than epsilon"
+selection is theirs. The measured false-elimination rate is in the tests and in
+docs/learned-types.md.
+
+*How many samples.* A wrong i pools contexts with different outcome distributions; on its
+selected samples ln q_j approaches the true log-likelihood while i's best pooled model
+falls short of it by the KL divergence per sample. In a deterministic world where i pools
+two equally visited contexts, each selected sample adds about ln 2, so elimination takes
+about beta / ln 2 selected samples (beta = ln(2 / 0.05) = 3.7 for two hypotheses without
+challenger: 6 samples; tested).
 
 **When the truth is not among the hypotheses** (D too small, the relevant feature
 missing), every hypothesis pools states with different dynamics, and the survivors may
@@ -198,8 +213,10 @@ class MetRAMRmax(AgentBase):
     Attributes (learned state):
         counts_: (H, K, m, l) outcome counts of each hypothesis' types; z_ (H, K, m).
         state_counts_, state_z_: (n, m, l) and (n, m), the per-state (challenger) counts.
-        llr_: (H, H + 1) the test statistics Lambda (column H: the challenger).
-        disagreements_: (H, H + 1) the number of samples on which each pair disagreed.
+        sel_counts_, sel_z_: (H, H + 1, K, m, l) and (H, H + 1, K, m), the counts of the
+            samples selected for each pair (i, j), in i's types (column H: the challenger).
+        log_forecast_, log_max_lik_: (H, H + 1), the two terms of Lambda (``llr_``).
+        disagreements_: (H, H + 1) the number of samples selected for each pair.
         eliminated_step_: (H,) int, the step at which each hypothesis was eliminated (-1
             alive).
         Q_, V_, policy_: the current plan. kappa_join_, t_join_, known_join_: its RAM.
