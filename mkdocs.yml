@@ -107,6 +107,7 @@ nav:
           - ramrl.agents: api/ramrl.agents.md
           - ramrl.agents.base: api/ramrl.agents.base.md
           - ramrl.agents.explorer: api/ramrl.agents.explorer.md
+          - ramrl.agents.met_ram_rmax: api/ramrl.agents.met_ram_rmax.md
           - ramrl.agents.q_learning: api/ramrl.agents.q_learning.md
           - ramrl.agents.ram_rmax: api/ramrl.agents.ram_rmax.md
           - ramrl.agents.rmax: api/ramrl.agents.rmax.md
@@ -129,6 +130,7 @@ nav:
           - ramrl.studies: api/ramrl.studies.md
           - ramrl.studies.figure4: api/ramrl.studies.figure4.md
           - ramrl.studies.figure5: api/ramrl.studies.figure5.md
+          - ramrl.studies.learned_types: api/ramrl.studies.learned_types.md
           - ramrl.studies.lower_bounds: api/ramrl.studies.lower_bounds.md
           - ramrl.studies.robot_resolution: api/ramrl.studies.robot_resolution.md
       - Command line (layer 7):

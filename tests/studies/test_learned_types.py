@@ -1,0 +1,47 @@
+"""The learned-types study end to end on a tiny budget (what --quick runs, smaller)."""
+
+from __future__ import annotations
+
+import json
+
+import pandas as pd
+from click.testing import CliRunner
+
+from ramrl.studies import study_names
+from ramrl.studies.learned_types import command, learned_types_units, reproduce_learned_types
+
+COLUMNS = ["agent", "experiment", "seed", "episode", "return", "steps", "outcome",
+           "known_pairs", "pairs", "policy_value", "wall_time"]
+
+
+def test_registered_and_units():
+    assert "learned-types" in study_names()
+    units = learned_types_units()
+    parts = pd.Series([u.part for u in units]).value_counts().to_dict()
+    # 10 experiments x 3 learners, 40 more identification seeds, sweeps of 5 seeds.
+    assert parts["main"] == 30 and parts["id"] == 40
+    # F = 5, D = 1 is the main part: the sweeps reuse its first 5 seeds.
+    assert parts["F"] == 5 * 4 and parts["D"] == 5 * 2
+    assert parts["cost"] == 3
+
+
+def test_tiny_run_resumes_and_reports(tmp_path):
+    kw = dict(quick=True, experiments=1, runs=4, sweep_runs=3)
+    first = reproduce_learned_types(tmp_path, **kw)
+    s = first["summary"]
+    assert set(s["main"]) == {"met-ram-rmax", "ram-rmax", "rmax"}
+    for key in ("elbow", "cumulative_reward", "identification", "cost_per_step"):
+        assert key in s["targets"]
+    episodes = pd.read_parquet(tmp_path / "episodes.parquet")
+    assert COLUMNS == list(episodes.columns[:len(COLUMNS)])
+    assert {"survivors", "best_hypothesis", "fallback"} <= set(episodes.columns)
+    assert (tmp_path / "summary.md").read_text().count("met") >= 1
+    assert json.loads((tmp_path / "summary.json").read_text())["config"]["runs"] == 4
+    # Resume: nothing is recomputed, the same numbers come back.
+    stamp = {p.name: p.stat().st_mtime_ns for p in (tmp_path / "units").iterdir()}
+    again = reproduce_learned_types(tmp_path, **kw)
+    assert stamp == {p.name: p.stat().st_mtime_ns for p in (tmp_path / "units").iterdir()}
+    assert again["summary"]["targets"]["identification"] == s["targets"]["identification"]
+    # Another config in the same folder is refused.
+    res = CliRunner().invoke(command, ["--out", str(tmp_path), "--quick", "--runs", "5"])
+    assert res.exit_code != 0 and "another config" in res.output
