@@ -76,6 +76,7 @@ nav:
       - Reproducing the paper: reproduction.md
       - Learning problems and bounds: learning-problems.md
       - The robot: robot.md
+      - Learned types: learned-types.md
       - Experiments: experiments.md
       - Grid-world layouts: layouts.md
       - Performance: performance.md

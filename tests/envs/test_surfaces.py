@@ -94,3 +94,14 @@ def test_features():
     np.testing.assert_array_equal(again.unwrapped.features, feats)
     with pytest.raises(ramrl.errors.ValidationError, match="noise_features"):
         gym.make("ramrl/MarbleMazeIce-v0", noise_features=-1)
+
+
+def test_robot_features():
+    from ramrl.envs.robot import RobotNavigationEnv
+
+    env = RobotNavigationEnv(resolution=(12, 12, 8), allow_coarse=True, model_samples=2000)
+    feats, names = ramrl.envs.get_features(env)
+    assert names[:6] == ("surface", "chroma_r", "chroma_g", "x_bin", "y_bin", "heading_bin")
+    assert feats.shape == (env.n_states, 8) and feats.min() >= 0 and feats.max() <= 3
+    live = env.ram.kappa < 2                       # wood / cloth cells
+    np.testing.assert_array_equal(feats[live, 0], env.ram.kappa[live])

@@ -846,6 +846,61 @@ class RobotNavigationEnv(gym.Env):
         assert self._ram is not None
         return self._ram
 
+    def candidate_features(self, noise_bits: int = 2, seed: int | None = 0
+                           ) -> tuple[np.ndarray, tuple[str, ...]]:
+        """Candidate per-state features for a type learner (docs/learned-types.md).
+
+        Columns: ``surface`` (the colour classifier's label under the cell centre, 0 wood /
+        1 cloth: what determines the dynamics), ``chroma_r`` and ``chroma_g`` (the camera's
+        chromaticity at the cell centre, cut at its quartiles into 0..3), ``x_bin`` and
+        ``y_bin`` (4 bins each over the room), ``heading_bin`` (4 bins) and ``noise_bits``
+        seeded random bits. The boundary state's row is all 0.
+
+        Returns:
+            ``(features, names)``: an (n, 6 + noise_bits) int64 array and the names.
+        """
+        if isinstance(noise_bits, bool) or not isinstance(noise_bits, int) or noise_bits < 0:
+            raise ValidationError(f"noise_bits must be an integer >= 0, got {noise_bits!r}")
+        nx, ny, nh = self.resolution
+        cells = np.arange(self.n_cells)
+        h = cells % nh
+        j = (cells // nh) % ny
+        i = cells // (nh * ny)
+        surf = self.surface_map.reshape(-1)[cells // nh]
+        img = np.asarray(self.camera_image, dtype=float)
+        H, W = img.shape[:2]
+        cx = (i + 0.5) * self.cell_size[0]
+        cy = (j + 0.5) * self.cell_size[1]
+        px = img[np.clip(((self.room.size - cy) / self.room.size * H).astype(int), 0, H - 1),
+                 np.clip((cx / self.room.size * W).astype(int), 0, W - 1)]
+        chroma = _chromaticity(px)                                       # (n_cells, 2)
+        cols = [surf]
+        for c in range(2):
+            edges = np.quantile(chroma[:, c], [0.25, 0.5, 0.75])
+            cols.append(np.searchsorted(edges, chroma[:, c], side="right"))
+        cols += [i * 4 // nx, j * 4 // ny, h * 4 // nh]
+        names = ["surface", "chroma_r", "chroma_g", "x_bin", "y_bin", "heading_bin"]
+        if noise_bits:
+            bits = np.random.default_rng(seed).integers(0, 2, size=(self.n_cells, noise_bits))
+            cols += list(bits.T)
+            names += [f"noise{k}" for k in range(noise_bits)]
+        feats = np.zeros((self.n_states, len(cols)), dtype=np.int64)
+        feats[:self.n_cells] = np.stack(cols, axis=1)
+        return feats, tuple(names)
+
+    @property
+    def features(self) -> np.ndarray:
+        """(n, F) int: :meth:`candidate_features` with 2 noise bits (built on first use)."""
+        if getattr(self, "_features", None) is None:
+            self._features = self.candidate_features()
+        return self._features[0]
+
+    @property
+    def feature_names(self) -> tuple[str, ...]:
+        """The names of :attr:`features`."""
+        self.features  # noqa: B018 -- builds the cache
+        return self._features[1]
+
     @property
     def ram_structure(self) -> RAM:
         """The RAM a learner is given: kappa, eta, rewards, terminal; t = None."""

@@ -14,6 +14,7 @@ figure4             Figure 4: RAM-Rmax vs Rmax vs Q-learning on the 9x9 marble m
 lower-bounds        "Learning Problems and Analysis": the combination-lock bounds
 figure5             Figures 1 and 5: the robot, RAM-Rmax vs Rmax
 robot-resolution    the robot at finer discretizations
+learned-types       the paper's future work: MetRAMRmax learns the types (issue 13)
 ==================  ======================================================================
 """
 
