@@ -45,7 +45,7 @@ from ramrl._click import RamrlCommand
 from ramrl._json import jsonable
 
 __all__ = ["TARGETS", "LTUnit", "command", "learned_types_units", "reproduce_learned_types",
-           "run_unit", "summarize"]
+           "run_unit", "settle", "summarize"]
 
 ENV_ID = "ramrl/MarbleMazeIce-v0"
 #: The issue's targets (issue 13, "Targets").
@@ -258,6 +258,22 @@ def _elbows(df: pd.DataFrame, v_star: float) -> list[int | None]:
             for _, g in df.groupby("unit", sort=True)]
 
 
+def settle(policy_value: np.ndarray, v_star: float, frac: float = 0.1) -> int | None:
+    """The first 1-based run after which the greedy policy's value stays within
+    ``frac * v_star`` of its final value: when a learner stops changing its mind, whether or
+    not it ends near V* (the elbow needs 0.9 V*)."""
+    pv = np.nan_to_num(np.asarray(policy_value, dtype=float), nan=-np.inf)
+    if not pv.size or not np.isfinite(pv[-1]):
+        return None
+    bad = np.flatnonzero(np.abs(pv - pv[-1]) > frac * abs(v_star))
+    return int(bad[-1] + 2) if bad.size else 1
+
+
+def _settles(df: pd.DataFrame, v_star: float) -> list[int | None]:
+    return [settle(g.sort_values("episode").policy_value.to_numpy(), v_star)
+            for _, g in df.groupby("unit", sort=True)]
+
+
 def _median(values: list[int | None]) -> float | None:
     from ramrl.studies.figure4 import _median_with_never
 
@@ -279,6 +295,8 @@ def summarize(table: pd.DataFrame, v_star: float) -> dict[str, Any]:
         out["main"][agent] = {
             "experiments": int(df.unit.nunique()), "runs": runs,
             "elbow_per_experiment": el, "elbow_median": _median(el),
+            "settle_per_experiment": _settles(df, v_star),
+            "settle_median": _median(_settles(df, v_star)),
             "cumulative_reward": {"mean": float(cum.mean()), "min": float(cum.min()),
                                   "max": float(cum.max())},
             "sec_per_step": _sec_per_step(df),
@@ -356,6 +374,9 @@ def summarize(table: pd.DataFrame, v_star: float) -> dict[str, Any]:
             rows.append({key: int(val), "hypotheses": _n_hyp(int(g.F.iloc[0]),
                                                                int(g.D.iloc[0])),
                          "seeds": int(g.unit.nunique()), "elbow_median": _median(el),
+                         "settle_median": _median(_settles(g, v_star)),
+                         "final_policy_value_over_v_star": float(
+                             g[g.episode == g.episode.max()].policy_value.mean() / v_star),
                          "elbow_per_seed": el, "sec_per_step": _sec_per_step(g),
                          "identified": int((g[g.episode == g.episode.max()].best_hypothesis
                                             == "surface").sum())})
@@ -436,26 +457,31 @@ def summary_markdown(s: dict[str, Any]) -> str:
     lines.append("| robot: surface chosen within 5 runs, Figure 5 within 20% | not "
                  "implemented | | **not met** |")
     lines += ["", "## Main comparison", "",
-              "| learner | experiments | runs | elbow median (per experiment) | cumulative "
-              "reward mean [min, max] | final policy value / V* | ms per step |",
-              "|---|---|---|---|---|---|---|"]
+              "| learner | experiments | runs | elbow median (per experiment) | settles by "
+              "run (median) | cumulative reward mean [min, max] | final policy value / V* | "
+              "ms per run-step (incl. evaluation) |",
+              "|---|---|---|---|---|---|---|---|"]
     for agent, a in s["main"].items():
         c = a["cumulative_reward"]
         lines.append(f"| {agent} | {a['experiments']} | {a['runs']} | "
                      f"{_fmt(a['elbow_median'])} ({', '.join(map(_fmt, a['elbow_per_experiment']))}"
-                     f") | {c['mean']:.1f} [{c['min']:.1f}, {c['max']:.1f}] | "
+                     f") | {_fmt(a['settle_median'])} | "
+                     f"{c['mean']:.1f} [{c['min']:.1f}, {c['max']:.1f}] | "
                      f"{a['final_policy_value_over_v_star']:.3f} | "
                      f"{a['sec_per_step'] * 1e3:.3f} |")
     for part, sweep in s["sweeps"].items():
         if not sweep["rows"]:
             continue
         lines += ["", f"## {part} sweep", "",
-                  f"| {part} | hypotheses H | seeds | elbow median (per seed) | identified "
-                  f"| ms per step |", "|---|---|---|---|---|---|"]
+                  f"| {part} | hypotheses H | seeds | elbow median (per seed) | settles by "
+                  f"| final policy value / V* | identified | ms per step (incl. evaluation) |",
+                  "|---|---|---|---|---|---|---|---|"]
         for r in sweep["rows"]:
             lines.append(f"| {r[part]} | {r['hypotheses']} | {r['seeds']} | "
                          f"{_fmt(r['elbow_median'])} ({', '.join(map(_fmt, r['elbow_per_seed']))}"
-                         f") | {r['identified']} | {r['sec_per_step'] * 1e3:.3f} |")
+                         f") | {_fmt(r['settle_median'])} | "
+                         f"{r['final_policy_value_over_v_star']:.3f} | {r['identified']} | "
+                         f"{r['sec_per_step'] * 1e3:.3f} |")
         if sweep["fit"]:
             for k, f in sweep["fit"].items():
                 coef = ", ".join(f"{n} = {val:.4g}" for n, val in f.items() if n != "form")
