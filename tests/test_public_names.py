@@ -107,7 +107,8 @@ ALIASES = {
 def test_frozen_names_import(module: str) -> None:
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        sys.modules.pop(module, None)
+        if module in ALIASES:   # import it afresh so that it warns again (it is stateless)
+            sys.modules.pop(module, None)
         mod = importlib.import_module(module)
         for name in FROZEN[module]:
             assert getattr(mod, name, None) is not None, f"{module}.{name} is gone"
