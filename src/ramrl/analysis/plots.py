@@ -18,8 +18,10 @@ import pandas as pd  # noqa: E402
 
 __all__ = ["cumulative_table", "plot_learning_curves"]
 
-_COLORS = {"ram-rmax": "#1f77b4", "rmax": "#d62728", "q-learning": "#2ca02c"}
-_LABELS = {"ram-rmax": "RAM-Rmax", "rmax": "Rmax", "q-learning": "Q-learning"}
+_COLORS = {"ram-rmax": "#1f77b4", "rmax": "#d62728", "q-learning": "#2ca02c",
+           "met-ram-rmax": "#9467bd"}
+_LABELS = {"ram-rmax": "RAM-Rmax", "rmax": "Rmax", "q-learning": "Q-learning",
+           "met-ram-rmax": "MetRAMRmax (types learned)"}
 
 
 def _label(agent: str, n: int) -> str:

@@ -357,9 +357,13 @@ def summarize(table: pd.DataFrame, v_star: float) -> dict[str, Any]:
                               "met": bool(ratio <= TARGETS["cost_ratio_max"])}
     for part, key in (("F", "F"), ("D", "D")):
         rows = []
-        df = table[(table.agent == "met-ram-rmax") & (
-            (table.part == part) | ((table.part == "main") & (table.F == _NAMED)
-                                    & (table.D == 1)))]
+        own = table[(table.agent == "met-ram-rmax") & (table.part == part)]
+        # The main part is the sweep's F = 5, D = 1 point unless the sweep ran its own.
+        main_pt = table[(table.agent == "met-ram-rmax") & (table.part == "main")]
+        main_value = _NAMED if part == "F" else 1
+        if main_value in set(own[key].unique().tolist()):
+            main_pt = main_pt.iloc[0:0]
+        df = pd.concat([own, main_pt])
         values = sorted(df[key].unique().tolist())
         for val in values:
             g = df[df[key] == val] if part == "F" else df[df.D == val]
@@ -392,15 +396,18 @@ def _n_hyp(F: int, D: int) -> int:
 
 
 def _fit(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
-    """Least squares: elbow = a + b ln H and sec_per_step = c + d H (over rows with an
-    elbow)."""
+    """Least squares: elbow (and settle run) = a + b ln H over the points that have one,
+    and sec_per_step = c + d H."""
     pts = [(r["hypotheses"], r["elbow_median"], r["sec_per_step"]) for r in rows]
     out: dict[str, Any] = {}
-    good = [(h, e) for h, e, _ in pts if e is not None]
-    if len(good) >= 2:
-        H = np.log([h for h, _ in good])
-        b, a = np.polyfit(H, [e for _, e in good], 1)
-        out["elbow"] = {"form": "elbow = a + b ln H", "a": float(a), "b": float(b)}
+    for key in ("elbow_median", "settle_median"):
+        good = [(r["hypotheses"], r[key]) for r in rows if r.get(key) is not None]
+        if len(good) >= 2 and len({h for h, _ in good}) >= 2:
+            H = np.log([h for h, _ in good])
+            b, a = np.polyfit(H, [e for _, e in good], 1)
+            name = key.removesuffix("_median")
+            out[name] = {"form": f"{name} = a + b ln H", "a": float(a), "b": float(b),
+                         "points": len(good)}
     if len(pts) >= 2:
         d, c = np.polyfit([h for h, _, _ in pts], [s for _, _, s in pts], 1)
         out["sec_per_step"] = {"form": "sec_per_step = c + d H", "c": float(c), "d": float(d)}
@@ -484,7 +491,8 @@ def summary_markdown(s: dict[str, Any]) -> str:
                          f"{r['sec_per_step'] * 1e3:.3f} |")
         if sweep["fit"]:
             for k, f in sweep["fit"].items():
-                coef = ", ".join(f"{n} = {val:.4g}" for n, val in f.items() if n != "form")
+                coef = ", ".join(f"{n} = {val:.4g}" for n, val in f.items()
+                                 if n not in ("form", "points"))
                 lines.append(f"\nFit ({k}): {f['form']}, {coef}.")
     return "\n".join(lines) + "\n"
 
