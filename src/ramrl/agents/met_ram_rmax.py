@@ -232,6 +232,58 @@ class MetRAMRmax(AgentBase):
     _run_params: ClassVar[tuple[str, ...]] = ("feature_names", "seed", "planner", "tol",
                                               "max_iter")
 
+    # Attribute types (assigned in _setup and _rebuild).
+    n_states: int
+    n_actions: int
+    n_outcomes: int
+    n_hypotheses: int
+    steps_: int
+    fallback_step_: int
+    plan_calls_: int
+    plan_iterations_: int
+    _planner_code: int
+    _finest: int
+    plan_seconds_: float
+    beta_: float
+    _r_max: float
+    _epsilon: float
+    _delta: float
+    _gamma: float
+    counts_: np.ndarray
+    z_: np.ndarray
+    state_counts_: np.ndarray
+    state_z_: np.ndarray
+    sel_counts_: np.ndarray
+    sel_z_: np.ndarray
+    log_forecast_: np.ndarray
+    log_max_lik_: np.ndarray
+    disagreements_: np.ndarray
+    eliminated_step_: np.ndarray
+    Q_: np.ndarray
+    V_: np.ndarray
+    policy_: np.ndarray
+    n_types_: np.ndarray
+    kappa_join_: np.ndarray
+    t_join_: np.ndarray
+    known_join_: np.ndarray
+    reward_join_: np.ndarray
+    _eta: np.ndarray
+    _eta_safe: np.ndarray
+    _possible: np.ndarray
+    _term: np.ndarray
+    _term_value: np.ndarray
+    _reward: np.ndarray
+    _kappa_h: np.ndarray
+    _reward_class: np.ndarray
+    _rep: np.ndarray
+    _alive: np.ndarray
+    _terminal_join: np.ndarray
+    _M: int
+    _V: int
+    hypotheses_: list[tuple[int, ...]]
+    feature_names_: tuple[str, ...]
+    _structure: RAM | None
+
     def __init__(self, eta, reward, terminal, features, *,
                  feature_names: Sequence[str] | str | None = None, r_max: float, M: int = 5,
                  D: int = 1, V: int = 4, epsilon: float = 0.2, delta: float = 0.05,
@@ -423,7 +475,7 @@ class MetRAMRmax(AgentBase):
         K = self._rep.size
         self.reward_join_ = self._reward[self._rep]
         self.t_join_ = np.zeros((K, self.n_actions, self.n_outcomes))
-        self.known_join_ = np.zeros((K, self.n_actions), dtype=bool)
+        self.known_join_ = np.zeros((K, self.n_actions), dtype=np.bool_)
         self._terminal_join = self._term[self._rep]
         for a in range(self.n_actions):
             self._refresh(a)
