@@ -218,7 +218,7 @@ def test_truth_missing_falls_back_to_per_state_model():
 def test_ice_maze_finds_surface_quickly():
     env = gym.make("ramrl/MarbleMazeIce-v0")
     agent = make_met(env, 0, M=5)
-    run_episodes(env, agent, 40, env_seed=1)
+    run_episodes(env, agent, 15, env_seed=1)
     assert agent.hypothesis_names(agent.best_hypothesis_) == ("surface",)
 
 
