@@ -323,3 +323,22 @@ def test_a_sweep_never_starts_more_workers_than_units(tmp_path, monkeypatch, fak
     with pytest.raises(ValidationError, match=r"workers must be an integer in \[1, 1024\]"):
         run_sweep(make_config(experiments=1), tmp_path / "other", workers=-5, progress=False)
     assert not (tmp_path / "other").exists()
+
+
+def test_a_learner_that_reads_the_env_passes_preflight() -> None:
+    """MetRAMRmax reads its candidate features from the env, as run_unit builds it."""
+    config = loads_config(textwrap.dedent("""\
+        name = "met"
+        root_seed = 1
+        experiments = 1
+        [env]
+        id = "ramrl/MarbleMazeIce-v0"
+        [[agents]]
+        id = "met"
+        kind = "met-ram-rmax"
+        episodes = 1
+        [agents.params]
+        r_max = 1.0
+        M = 5
+        """), source="met.toml")
+    check_runnable(config)

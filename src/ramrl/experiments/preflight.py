@@ -111,7 +111,7 @@ def check_runnable(config: SweepConfig, *, trusted_only: bool = False) -> None:
                                f"environment {config.env.id!r} exposes no RAM "
                                f"(env.unwrapped.ram); wrap it in ramrl.envs.RAMWrapper")
         for i in range(len(config.agents)):
-            _build_agent(config, i, ram)
+            _build_agent(config, i, ram, env)
     finally:
         try:
             env.close()
@@ -147,7 +147,7 @@ def _build_env(config: SweepConfig) -> Any:
                                           f"{type(exc).__name__}: {exc}") from None
 
 
-def _build_agent(config: SweepConfig, i: int, ram: Any) -> None:
+def _build_agent(config: SweepConfig, i: int, ram: Any, env: Any) -> None:
     import numpy as np
 
     from ramrl.experiments.runner import AGENT_KINDS, make_agent
@@ -160,7 +160,9 @@ def _build_agent(config: SweepConfig, i: int, ram: Any) -> None:
                            f"{sorted(AGENT_KINDS)}")
     params = dict(agent.params)
     try:
-        make_agent(agent.kind, ram, params, np.random.default_rng(0))
+        # With the env, as run_unit builds it (a learner may read more than the RAM, e.g.
+        # MetRAMRmax its candidate features).
+        make_agent(agent.kind, ram, params, np.random.default_rng(0), env=env)
     except ConfigError as exc:  # make_agent's wrapping of a TypeError
         text = str(exc)
         unexpected, missing = _UNEXPECTED.search(text), _MISSING.search(text)
