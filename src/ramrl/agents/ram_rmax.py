@@ -48,6 +48,13 @@ import numpy as np
 from ramrl import _validate as v
 from ramrl.agents.base import AgentBase
 from ramrl.errors import StateError, ValidationError
+from ramrl.planning.incremental import (
+    GMRES_MAX,
+    RESIDUAL_TOL,
+    ExactReplanner,
+    certify,
+    warm_solve,
+)
 from ramrl.planning.kernels import ram_backup, ram_solve_dense, ram_value_iteration
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL, policy_iteration
 from ramrl.ram import RAM
@@ -56,6 +63,13 @@ __all__ = ["RAMRmax"]
 
 _AMBIGUITY = {"split": 0, "count-all": 1, "raise": 2}
 _PLANNERS = ("policy-iteration", "value-iteration")
+#: Replanning schedules (``replan=``), see the module docstring.
+REPLAN_SCHEDULES = ("every", "on-known", "doubling")
+#: Largest n for which the exact replan is today's dense warm-started policy iteration
+#: after every count change (Figure 4's path, bit for bit); above it,
+#: :class:`ramrl.planning.incremental.ExactReplanner` (certificate, warm refinement, sparse
+#: policy iteration).
+EXACT_SMALL_MAX = 200
 
 
 # ---------------------------------------------------------------------------------------
@@ -133,8 +147,10 @@ def _refresh_pair(counts, z, t_hat, known, c, a, M):
 @numba.njit(cache=True)
 def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat, known,
                   reward, term, term_value, r_max, M, gamma, ambiguity, freeze, planner,
-                  tol, max_iter, tie_tol, Q, V, policy):
-    """One observe(): count the outcome, then replan if Q can have changed.
+                  tol, max_iter, tie_tol, Q, V, policy, replan, z_last):
+    """One observe(): count the outcome, then replan if Q can have changed and the
+    schedule ``replan`` (0 every, 1 on-known, 2 doubling; z_last: counts at the last solve)
+    asks for it.
 
     Returns (status, evaluations): status 1 replanned, 0 no replan needed, -1 s' is
     impossible under eta, -3 several outcomes match and ambiguity is "raise", -4 the
@@ -152,6 +168,8 @@ def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
     _refresh_pair(counts, z, t_hat, known, c, a, M)
     if not was_known and not known[c, a]:
         return 0, 0            # still unknown: Q(., a) = r_max for every state of type c
+    if was_known and (replan == 1 or (replan == 2 and z[c, a] < 2.0 * z_last[c, a])):
+        return 0, 0            # the schedule waits (the policy stays the last solve's)
     # A pair that was known only gains support, so a proper policy stays proper; a pair
     # that just became known can close a loop, so the policy must be checked (repaired).
     # So must one whose last solve left trapped states (V = -inf there).
@@ -161,8 +179,49 @@ def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
             if V[s_] == -np.inf:
                 still_proper = False
                 break
+    z_last[:] = z
     return _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamma,
                    planner, tol, max_iter, tie_tol, Q, V, policy, still_proper)
+
+
+@numba.njit(cache=True)
+def ram_rmax_step_exact(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
+                        known, ambiguity, freeze, M, replan, z_last, valid, new_slot, cert,
+                        lu, policy, reward, term, term_value, r_max, gamma, tie_tol, Q, V, H):
+    """observe() above ``EXACT_SMALL_MAX`` states: count, then the schedule, then the
+    certificate and the warm solve of :mod:`ramrl.planning.incremental`.
+
+    Returns 0 nothing to do, 1 solved warm, 2 skipped by a certificate, 3 a full solve is
+    needed (knownness changed, or the warm layers could not answer), 4 solved warm but
+    the caller should refactorize, or the negative codes of :func:`ram_rmax_step`.
+    """
+    c = kappa[s]
+    was_known = known[c, a]
+    j = _count_outcome(counts, z, c, a, s, s_next, eta, outcome, ambiguity, freeze, M)
+    if j == 0:
+        return -1
+    if j == -1:
+        return -3
+    if j == -2:
+        return 0
+    _refresh_pair(counts, z, t_hat, known, c, a, M)
+    if not known[c, a]:
+        return 0
+    if not was_known:
+        return 3               # knownness changed: always a full solve with the repair
+    if replan == 1 or (replan == 2 and z[c, a] < 2.0 * z_last[c, a]):
+        return 0
+    if not valid:
+        return 3
+    if replan == 0 and not new_slot and certify(c, a, t_hat, cert, eta_safe, gamma,
+                                                tie_tol, lu, policy, kappa, reward, term,
+                                                term_value, known, r_max, H):
+        return 2
+    w = warm_solve(cert, lu, policy, kappa, eta_safe, t_hat, reward, term, term_value, gamma,
+                   known, r_max, tie_tol, Q, V, H, z, z_last, RESIDUAL_TOL, GMRES_MAX)
+    if w == 0:
+        return 3
+    return 1 if w == 1 else 4
 
 
 @numba.njit(cache=True)
@@ -208,12 +267,21 @@ class RAMRmax(AgentBase):
         planner: "policy-iteration" (exact; default where it applies) or "value-iteration".
         tol: value-iteration tolerance (only with that planner).
         max_iter: planner iteration cap.
+        replan: the replanning schedule: "every" (default; Algorithm 1 as written: after
+            every step the greedy tie sets are those of an exact solve of the current
+            model), "on-known" (solve only when a pair becomes known; counts keep growing
+            in between) or "doubling" (also when a known pair's count reaches twice its
+            count at the latest solve, UCRL2's rule). See the module docstring.
 
     Attributes (learned state):
         counts_: (k, m, l) outcome counts t_C(c, a, o).
         z_: (k, m) samples per pair.
         known_: (k, m) bool, z >= M.
-        Q_: (n, m) current action values; V_, policy_ the matching values and policy.
+        Q_: (n, m) the last solve's action values; V_, policy_ the matching values and
+            policy.
+        z_last_: (k, m) the counts at the latest solve (the "doubling" schedule).
+        plan_calls_, plan_certified_: solves, and steps answered by a certificate
+            (n > ``EXACT_SMALL_MAX``; see :mod:`ramrl.planning.incremental`).
 
     Raises:
         ValidationError / ShapeError: bad arrays or parameters.
@@ -222,7 +290,7 @@ class RAMRmax(AgentBase):
     _param_names: ClassVar[tuple[str, ...]] = (
         "kappa", "eta", "reward", "terminal", "r_max", "M", "gamma", "seed",
         "outcome_source", "ambiguity", "freeze_at_M", "learn_reward", "planner", "tol",
-        "max_iter")
+        "max_iter", "replan")
 
     def __init__(self, kappa, eta, reward, terminal, *, r_max: float, M: int = 5,
                  gamma: float = 1.0, seed: int | np.random.Generator | None = None,
@@ -230,8 +298,10 @@ class RAMRmax(AgentBase):
                  ambiguity: Literal["split", "count-all", "raise"] = "split",
                  freeze_at_M: bool = False, learn_reward: bool = False,
                  planner: Literal["policy-iteration", "value-iteration"] | None = None,
-                 tol: float = 1e-10, max_iter: int = 100_000) -> None:
+                 tol: float = 1e-10, max_iter: int = 100_000,
+                 replan: Literal["every", "on-known", "doubling"] = "every") -> None:
         self.kappa, self.eta, self.reward, self.terminal = kappa, eta, reward, terminal
+        self.replan = replan
         self.r_max, self.M, self.gamma, self.seed = r_max, M, gamma, seed
         self.outcome_source, self.ambiguity = outcome_source, ambiguity
         self.freeze_at_M, self.learn_reward = freeze_at_M, learn_reward
@@ -259,6 +329,10 @@ class RAMRmax(AgentBase):
         if self.ambiguity not in _AMBIGUITY:
             raise ValidationError(f"ambiguity must be one of {sorted(_AMBIGUITY)}, got "
                                   f"{self.ambiguity!r}")
+        if self.replan not in REPLAN_SCHEDULES:
+            raise ValidationError(f"replan must be one of {REPLAN_SCHEDULES}, got "
+                                  f"{self.replan!r}")
+        self._replan_code = REPLAN_SCHEDULES.index(self.replan)
         if self.planner is not None and self.planner not in _PLANNERS:
             raise ValidationError(f"planner must be one of {_PLANNERS}, got {self.planner!r}")
         n, m, k, l = ram.n_states, ram.n_actions, ram.n_types, ram.n_outcomes
@@ -288,6 +362,7 @@ class RAMRmax(AgentBase):
                      else np.random.default_rng(self.seed))
         self.counts_ = np.zeros((k, m, l))
         self.z_ = np.zeros((k, m))
+        self.z_last_ = np.zeros((k, m))
         self.t_hat_ = np.zeros((k, m, l))
         self.known_ = np.zeros((k, m), dtype=bool)
         self.reward_ = np.array(ram.reward, dtype=np.float64)
@@ -306,10 +381,20 @@ class RAMRmax(AgentBase):
         self.steps_ = 0
         self.all_known_step_ = -1
         self.plan_calls_ = 0
+        self.plan_certified_ = 0
         self.plan_iterations_ = 0
         self.plan_seconds_ = 0.0
         self.last_plan_iterations_ = 0
         self._episode_open = False
+        self._exact = None
+        self._new_slot = False
+        if n > EXACT_SMALL_MAX and self._planner_code == 0 and not self.learn_reward:
+            self._new_exact()
+
+    def _new_exact(self) -> None:
+        self._exact = ExactReplanner(self._kappa, self._eta_safe, self.reward_, self._term,
+                                     self.term_value_, self._r_max, self._gamma, TIE_TOL,
+                                     self.counts_.shape[0])
 
     # -- diagnostics -----------------------------------------------------------------------
     @property
@@ -348,13 +433,18 @@ class RAMRmax(AgentBase):
             self._learn_reward(s, a, s2, r)
         self.steps_ += 1
         start = time.perf_counter()
-        status, iters = ram_rmax_step(
-            s, a, s2, outcome, self._kappa, self._eta, self._eta_safe, self.counts_, self.z_,
-            self.t_hat_, self.known_, self.reward_, self._term, self.term_value_, self._r_max,
-            float(self._M), self._gamma, _AMBIGUITY[self.ambiguity], self.freeze_at_M,
-            self._planner_code, self.tol, int(self.max_iter), TIE_TOL, self.Q_, self.V_,
-            self.policy_) if self.n_states <= DENSE_MAX else self._step_sparse(s, a, s2,
-                                                                                 outcome)
+        if self._exact is not None:
+            status, iters = self._step_exact(s, a, s2, outcome)
+        elif self.n_states <= DENSE_MAX:
+            status, iters = ram_rmax_step(
+                s, a, s2, outcome, self._kappa, self._eta, self._eta_safe, self.counts_,
+                self.z_, self.t_hat_, self.known_, self.reward_, self._term,
+                self.term_value_, self._r_max, float(self._M), self._gamma,
+                _AMBIGUITY[self.ambiguity], self.freeze_at_M, self._planner_code, self.tol,
+                int(self.max_iter), TIE_TOL, self.Q_, self.V_, self.policy_,
+                self._replan_code, self.z_last_)
+        else:
+            status, iters = self._step_sparse(s, a, s2, outcome)
         self._after_step(status, iters, time.perf_counter() - start, s, a, s2)
         if terminated or truncated:
             self._episode_open = False
@@ -378,6 +468,60 @@ class RAMRmax(AgentBase):
         if self.all_known_step_ < 0 and self.known_pairs_ == self.pairs_:
             self.all_known_step_ = self.steps_
 
+    def _step_exact(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
+        """The step above EXACT_SMALL_MAX states (ramrl.planning.incremental)."""
+        ex = self._exact
+        new_slot, self._new_slot = self._new_slot, False
+        cert, lu = ex.kernel_args()
+        code = ram_rmax_step_exact(
+            s, a, s2, outcome, self._kappa, self._eta, self._eta_safe, self.counts_, self.z_,
+            self.t_hat_, self.known_, _AMBIGUITY[self.ambiguity], self.freeze_at_M,
+            float(self._M), self._replan_code, self.z_last_, ex.valid, new_slot, cert, lu,
+            self.policy_, self.reward_, self._term, self.term_value_, self._r_max,
+            self._gamma, TIE_TOL, self.Q_, self.V_, ex.H)
+        return self._exact_code(code)
+
+    def _exact_code(self, code: int) -> tuple[int, int]:
+        if code < 0:
+            return code, 0
+        if code in (1, 4):
+            self._exact.warm += 1
+            if code == 4:
+                self._exact.refactorize(self.policy_, self.t_hat_, self.known_)
+            return 1, 1
+        if code == 2:
+            self._exact.certified += 1
+            self.plan_certified_ += 1
+            return 0, 0
+        if code == 3:
+            return self._full_solve()
+        return 0, 0
+
+    def _full_solve(self) -> tuple[int, int]:
+        ok, iters = self._exact.full_solve(self.policy_, self.t_hat_, self.known_, self.Q_,
+                                           self.V_, self.z_, self.z_last_, self._structure(),
+                                           int(self.max_iter))
+        return (1 if ok else -4), iters
+
+    def _structure(self) -> RAM:
+        return self.structure_
+
+    def replan(self) -> None:
+        """Solve the current empirical model now (whatever the schedule)."""
+        start = time.perf_counter()
+        if self._exact is not None:
+            status, iters = self._full_solve()
+        elif self.n_states <= DENSE_MAX:
+            status, iters = _replan(self._kappa, self._eta_safe, self.t_hat_, self.known_,
+                                    self.reward_, self._term, self.term_value_, self._r_max,
+                                    self._gamma, self._planner_code, self.tol,
+                                    int(self.max_iter), TIE_TOL, self.Q_, self.V_,
+                                    self.policy_, False)
+            self.z_last_[:] = self.z_
+        else:
+            status, iters = self._solve_sparse()
+        self._after_step(status, iters, time.perf_counter() - start, 0, 0, 0)
+
     def _step_sparse(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
         """The same step for large n: counting compiled, planning by sparse LU."""
         c = int(self._kappa[s])
@@ -391,6 +535,13 @@ class RAMRmax(AgentBase):
         _refresh_pair(self.counts_, self.z_, self.t_hat_, self.known_, c, a, float(self._M))
         if not was_known and not self.known_[c, a]:
             return 0, 0
+        if was_known and (self._replan_code == 1 or (
+                self._replan_code == 2 and self.z_[c, a] < 2.0 * self.z_last_[c, a])):
+            return 0, 0
+        return self._solve_sparse()
+
+    def _solve_sparse(self) -> tuple[int, int]:
+        self.z_last_[:] = self.z_
         plan = policy_iteration(self.structure_, gamma=self._gamma, policy0=self.policy_,
                                 t=self.t_hat_, known=self.known_, r_max=self._r_max,
                                 max_iter=self.max_iter)
@@ -423,7 +574,8 @@ class RAMRmax(AgentBase):
 
     # -- state -----------------------------------------------------------------------------
     def _array_state(self) -> dict[str, np.ndarray]:
-        out = {"counts": self.counts_, "z": self.z_, "t_hat": self.t_hat_,
+        out = {"counts": self.counts_, "z": self.z_, "z_last": self.z_last_,
+               "t_hat": self.t_hat_,
                "known": self.known_, "Q": self.Q_, "V": self.V_, "policy": self.policy_,
                "reward": self.reward_, "term_value": self.term_value_}
         if self.learn_reward:
@@ -433,7 +585,8 @@ class RAMRmax(AgentBase):
 
     def _scalar_state(self) -> dict[str, Any]:
         return {"steps": self.steps_, "all_known_step": self.all_known_step_,
-                "plan_calls": self.plan_calls_, "plan_iterations": self.plan_iterations_,
+                "plan_calls": self.plan_calls_, "plan_certified": self.plan_certified_,
+                "plan_iterations": self.plan_iterations_,
                 "plan_seconds": self.plan_seconds_}
 
     def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
@@ -442,6 +595,9 @@ class RAMRmax(AgentBase):
         self.steps_ = int(scalars["steps"])
         self.all_known_step_ = int(scalars["all_known_step"])
         self.plan_calls_ = int(scalars["plan_calls"])
+        self.plan_certified_ = int(scalars["plan_certified"])
+        if self._exact is not None:     # its caches belong to the run that was saved
+            self._exact.valid = False
         self.plan_iterations_ = int(scalars["plan_iterations"])
         self.plan_seconds_ = float(scalars["plan_seconds"])
 

@@ -36,7 +36,7 @@ class Rmax(RAMRmax):
             convention; see :mod:`ramrl.ram`).
         terminal: (n,) bool, the terminal states.
         r_max, M, gamma, seed, ambiguity, freeze_at_M, learn_reward, planner, tol,
-            max_iter: as for :class:`ramrl.agents.RAMRmax`.
+            max_iter, replan: as for :class:`ramrl.agents.RAMRmax`.
         slots: initial number of successor slots per state (grows as needed).
 
     Attributes (learned state, besides RAM-Rmax's):
@@ -45,14 +45,15 @@ class Rmax(RAMRmax):
 
     _param_names: ClassVar[tuple[str, ...]] = (
         "n_states", "n_actions", "reward", "terminal", "r_max", "M", "gamma", "seed",
-        "freeze_at_M", "learn_reward", "planner", "tol", "max_iter", "slots")
+        "freeze_at_M", "learn_reward", "planner", "tol", "max_iter", "slots", "replan")
 
     def __init__(self, n_states: int, n_actions: int, reward, terminal, *, r_max: float,
                  M: int = 5, gamma: float = 1.0,
                  seed: int | np.random.Generator | None = None, freeze_at_M: bool = False,
                  learn_reward: bool = False,
                  planner: Literal["policy-iteration", "value-iteration"] | None = None,
-                 tol: float = 1e-10, max_iter: int = 100_000, slots: int = 4) -> None:
+                 tol: float = 1e-10, max_iter: int = 100_000, slots: int = 4,
+                 replan: Literal["every", "on-known", "doubling"] = "every") -> None:
         n = v.positive_int("n_states", n_states)
         m = v.positive_int("n_actions", n_actions)
         self.slots = slots
@@ -63,7 +64,7 @@ class Rmax(RAMRmax):
         super().__init__(np.arange(n), eta, reward_arr, terminal_arr, r_max=r_max, M=M,
                          gamma=gamma, seed=seed, outcome_source="info", ambiguity="split",
                          freeze_at_M=freeze_at_M, learn_reward=learn_reward, planner=planner,
-                         tol=tol, max_iter=max_iter)
+                         tol=tol, max_iter=max_iter, replan=replan)
         # Store the parameters as given (RAMRmax.__init__ stored its own view of them).
         self.n_states, self.n_actions = n_states, n_actions
         self.reward, self.terminal = reward, terminal
@@ -102,6 +103,7 @@ class Rmax(RAMRmax):
         self._eta[s, o] = s2
         self._eta_safe[s, o] = s2
         self._structure_dirty = True
+        self._new_slot = True       # a new outcome: the certificate's spans do not cover it
         return o
 
     def _grow(self) -> None:
@@ -114,12 +116,18 @@ class Rmax(RAMRmax):
         self._eta_safe = np.where(self._eta < 0, np.arange(n)[:, None], self._eta)
         self.counts_ = pad(self.counts_, 0.0)
         self.t_hat_ = pad(self.t_hat_, 0.0)
+        if self._exact is not None:         # its arrays have the old number of outcomes
+            self._new_exact()
 
-    def _step_sparse(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
+    def _structure(self) -> RAM:
         if getattr(self, "_structure_dirty", False):
             self.structure_ = RAM(self._kappa, None, self._eta, self.structure_.reward,
                                   self.structure_.terminal)
             self._structure_dirty = False
+        return self.structure_
+
+    def _step_sparse(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
+        self._structure()
         return super()._step_sparse(s, a, s2, outcome)
 
     def _array_state(self) -> dict[str, np.ndarray]:
@@ -134,6 +142,8 @@ class Rmax(RAMRmax):
         self._eta_safe = np.where(self._eta < 0, np.arange(self._eta.shape[0])[:, None],
                                   self._eta)
         self._structure_dirty = True
+        if self._exact is not None:
+            self._new_exact()
         super()._set_state(arrays, scalars)
 
     def load_state_dict(self, state: dict[str, Any]) -> None:

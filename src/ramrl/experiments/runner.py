@@ -33,7 +33,7 @@ import ramrl.envs  # noqa: F401  (registers the ramrl/... Gymnasium ids in worke
 from ramrl._linalg import solve_mmatrix
 from ramrl.agents import QLearning, RAMRmax, Rmax
 from ramrl.agents.q_learning import q_act, q_update
-from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step
+from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step, ram_rmax_step_exact
 from ramrl.errors import ConfigError, ValidationError
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL
 from ramrl.ram import RAM
@@ -192,7 +192,7 @@ def _episode_rmax(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
                   e_entry_value, e_term, outcome_mode, agent_rng, kappa, eta, eta_safe,
                   counts, z, t_hat, known, reward, term, term_value, r_max, M, gamma,
                   ambiguity, freeze, planner, tol, max_iter, tie_tol, Q, V, policy, live,
-                  stats):
+                  stats, replan, z_last):
     """One episode of RAM-Rmax / Rmax. outcome_mode: 0 eta, 1 env outcome, 2 learned slots.
 
     stats (float array): [plan_calls, plan_iterations, known live pairs, step within the
@@ -218,7 +218,7 @@ def _episode_rmax(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
         status, iters = ram_rmax_step(s, a, s2, outcome, kappa, eta, eta_safe, counts, z,
                                       t_hat, known, reward, term, term_value, r_max, M,
                                       gamma, ambiguity, freeze, planner, tol, max_iter,
-                                      tie_tol, Q, V, policy)
+                                      tie_tol, Q, V, policy, replan, z_last)
         ret += r
         steps += 1
         if status < 0:
@@ -231,6 +231,63 @@ def _episode_rmax(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
             stats[0] += 1.0
             stats[1] += iters
         s = s2
+        if e_term[s2]:
+            break
+    return ret, steps, s, 0
+
+
+@numba.njit(cache=True)
+def _episode_rmax_exact(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
+                        e_entry_value, e_term, outcome_mode, agent_rng, kappa, eta, eta_safe,
+                        counts, z, t_hat, known, reward, term, term_value, r_max, M, gamma,
+                        ambiguity, freeze, tie_tol, Q, V, H, policy, live, stats, replan,
+                        z_last, valid, cert, lu, ret0):
+    """Steps of RAM-Rmax / Rmax above EXACT_SMALL_MAX states, until the episode ends or a
+    full solve is needed (status 3: the step was taken and counted; the caller solves in
+    Python and calls again from the returned state). stats: [warm solves, certified steps,
+    known live pairs, step of the last pair becoming known (-1), pairs].
+    Returns (return, steps, last state, status); the return continues from ``ret0`` (the
+    same sum, in the same order, as one uninterrupted loop)."""
+    ret = ret0
+    steps = 0
+    while steps < max_steps:
+        a = greedy_action(Q, s, agent_rng, tie_tol)
+        was_known = known[kappa[s], a]
+        s2, o, r = _env_step(s, a, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
+                             e_entry_value)
+        new_slot = False
+        if outcome_mode == 0:
+            outcome = -1
+        elif outcome_mode == 1:
+            outcome = o
+        else:
+            had = False
+            for q in range(eta.shape[1]):
+                if eta[s, q] == s2:
+                    had = True
+            outcome = _rmax_slot(eta, eta_safe, s, s2)
+            new_slot = not had
+            if outcome < 0:
+                return ret, steps, s, -5
+        code = ram_rmax_step_exact(s, a, s2, outcome, kappa, eta, eta_safe, counts, z, t_hat,
+                                   known, ambiguity, freeze, M, replan, z_last, valid,
+                                   new_slot, cert, lu, policy, reward, term, term_value, r_max,
+                                   gamma, tie_tol, Q, V, H)
+        ret += r
+        steps += 1
+        if code < 0:
+            return ret, steps, s2, code
+        if not was_known and known[kappa[s], a] and live[kappa[s], a]:
+            stats[2] += 1.0
+            if stats[2] == stats[4]:
+                stats[3] = steps
+        if code == 1 or code == 4:
+            stats[0] += 1.0
+        elif code == 2:
+            stats[1] += 1.0
+        s = s2
+        if code == 3 or code == 4:
+            return ret, steps, s, code
         if e_term[s2]:
             break
     return ret, steps, s, 0
@@ -273,7 +330,8 @@ def _can_compile(env: gym.Env, agent: Any) -> bool:
     base = env.unwrapped
     if compiled_model(base) is None or not isinstance(agent, RAMRmax | QLearning):
         return False
-    if isinstance(agent, RAMRmax) and (agent.n_states > DENSE_MAX or agent.learn_reward):
+    if isinstance(agent, RAMRmax) and (agent.learn_reward or (
+            agent.n_states > DENSE_MAX and agent._exact is None)):
         return False
     return True
 
@@ -378,6 +436,8 @@ def _compiled_episode(base: Any, agent: Any, s: int, cap: int) -> tuple[float, i
         mode = 1 if agent.outcome_source == "info" else 0
     stats = np.array([0.0, 0.0, agent.known_pairs_, -1.0, agent.pairs_])
     t0 = time.perf_counter()
+    if agent._exact is not None:
+        return _compiled_episode_exact(base, agent, s, cap, mode, stats, t0)
     ret, steps, last, status = _episode_rmax(
         s, cap, rng, kappa, eta, cum_t, step_reward, entry_value, term, mode, agent.rng_,
         agent._kappa, agent._eta, agent._eta_safe, agent.counts_, agent.z_, agent.t_hat_,
@@ -385,7 +445,7 @@ def _compiled_episode(base: Any, agent: Any, s: int, cap: int) -> tuple[float, i
         float(agent._M), agent._gamma, {"split": 0, "count-all": 1, "raise": 2}[
             getattr(agent, "ambiguity", "split")], agent.freeze_at_M, agent._planner_code,
         agent.tol, int(agent.max_iter), TIE_TOL, agent.Q_, agent.V_, agent.policy_,
-        agent._live_pairs, stats)
+        agent._live_pairs, stats, agent._replan_code, agent.z_last_)
     if isinstance(agent, Rmax):
         agent._structure_dirty = True
     agent.steps_ += int(steps)
@@ -397,6 +457,60 @@ def _compiled_episode(base: Any, agent: Any, s: int, cap: int) -> tuple[float, i
     if status < 0:
         agent._after_step(status if status != -5 else -1, 0, 0.0, s, 0, int(last))
     return ret, int(steps), int(last)
+
+
+def _compiled_episode_exact(base, agent, s, cap, mode, stats, t0):
+    kappa, eta, cum_t, step_reward, entry_value, term = compiled_model(base)
+    rng = base.np_random
+    amb = {"split": 0, "count-all": 1, "raise": 2}[getattr(agent, "ambiguity", "split")]
+    ret, steps, status = 0.0, 0, 3
+    start = s
+    while status in (3, 4) and steps < cap:
+        if mode == 2:
+            while agent._eta.shape[1] < eta.shape[1]:
+                agent._grow()
+        ex = agent._exact
+        cert, lu = ex.kernel_args()
+        r, k_steps, s, status = _episode_rmax_exact(
+            s, cap - steps, rng, kappa, eta, cum_t, step_reward, entry_value, term, mode,
+            agent.rng_, agent._kappa, agent._eta, agent._eta_safe, agent.counts_, agent.z_,
+            agent.t_hat_, agent.known_, agent.reward_, agent._term, agent.term_value_,
+            agent._r_max, float(agent._M), agent._gamma, amb, agent.freeze_at_M, TIE_TOL,
+            agent.Q_, agent.V_, ex.H, agent.policy_, agent._live_pairs, stats,
+            agent._replan_code, agent.z_last_, ex.valid, cert, lu, ret)
+        ret = r
+        steps += int(k_steps)
+        if status == 4:
+            agent._exact.refactorize(agent.policy_, agent.t_hat_, agent.known_)
+            if term[s]:
+                break
+        elif status == 3:
+            if isinstance(agent, Rmax):
+                agent._structure_dirty = True
+            code, iters = agent._full_solve()
+            agent.plan_calls_ += 1
+            agent.plan_iterations_ += int(iters)
+            if code < 0:
+                status = code
+                break
+            if term[s]:
+                break
+    if isinstance(agent, Rmax):
+        agent._structure_dirty = True
+    ex = agent._exact
+    ex.warm += int(stats[0])
+    ex.certified += int(stats[1])
+    agent.plan_calls_ += int(stats[0])
+    agent.plan_iterations_ += int(stats[0])
+    agent.plan_certified_ += int(stats[1])
+    agent.steps_ += int(steps)
+    agent.plan_seconds_ += time.perf_counter() - t0
+    if agent.all_known_step_ < 0 and stats[3] >= 0:
+        # stats[3] counts steps within the last call only; good enough as a diagnostic
+        agent.all_known_step_ = agent.steps_
+    if status < 0:
+        agent._after_step(status if status != -5 else -1, 0, 0.0, start, 0, int(s))
+    return ret, int(steps), int(s)
 
 
 def run_unit(spec: Any, progress: Callable[[int], None] | None = None):
