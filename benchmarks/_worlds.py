@@ -84,3 +84,39 @@ def room_env(n: int, seed: int = 0):
     import ramrl.envs  # noqa: F401
 
     return gym.make("ramrl/GridWorld-v0", layout=room_text(n, seed))
+
+
+def greedy_value(ram, Q, start: int, tie_tol: float = 1e-9) -> float:
+    """Exact value at ``start`` of the tie-averaged greedy policy of Q on the true model
+    (sparse LU; NaN if singular or impossible). Pure numpy/scipy, so it runs with any
+    version of ramrl."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    n, l = ram.eta.shape
+    best = Q.max(axis=1, keepdims=True)
+    tied = Q >= best - tie_tol * np.maximum(1.0, np.abs(best))
+    W = tied / tied.sum(axis=1, keepdims=True)
+    term = ram.terminal_states
+    live = ~term
+    kappa, eta = ram.kappa, ram.eta
+    rows, cols, vals = [], [], []
+    b = np.where(term, ram.terminal_value, 0.0)
+    for a in range(Q.shape[1]):
+        w = W[:, a] * live
+        b += w * ram.reward[kappa, a]
+        for o in range(l):
+            p = w * ram.t[kappa, a, o]
+            keep = (p > 0) & (eta[:, o] >= 0)
+            rows.append(np.flatnonzero(keep))
+            cols.append(eta[keep, o])
+            vals.append(p[keep])
+    P = sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n))
+    A = (sp.identity(n, format="csc") - P).tocsc()
+    try:
+        V = spla.splu(A).solve(b)
+    except RuntimeError:
+        return float("nan")
+    v = float(V[start])
+    return v if np.isfinite(v) and v <= 1.0 + 1e-9 else float("nan")

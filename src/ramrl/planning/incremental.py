@@ -44,7 +44,8 @@ from-scratch :func:`ramrl.solve` of the current empirical model.
    that *is* policy iteration's answer. Refinement that converges slowly (each step must
    cut the residual 4x) or a policy change falls through to:
 3. **Full solve**: policy iteration warm-started from pi, with the properness repair (at
-   gamma = 1) on every knownness change and policy change, one sparse LU per evaluation,
+   gamma = 1) on every knownness change and policy change; each evaluation is a GMRES
+   solve on the last LU from the last values if that converges, else a fresh sparse LU,
    and the "numerically meaningless evaluation" fallback of :func:`ramrl.solve`
    (value iteration, then policy iteration from its greedy policy) when a value exceeds
    every possible return. Models with trapped states (V = -inf) always take the fallback.
@@ -54,6 +55,8 @@ by COLAMD: ~10 nonzeros per state at n = 10^4); nothing n x n or n x m x n.
 """
 
 from __future__ import annotations
+
+import time
 
 import numba
 import numpy as np
@@ -455,8 +458,6 @@ def warm_solve(cert, lu, policy, kappa, eta, t, reward, term, term_value, gamma,
     Qn = np.empty_like(Q)
     done = False
     scal[6] += 1.0
-    pe0 = scal[4]
-    gm0 = scal[5]
     for _it in range(10):
         its, ok = _gmres(x, 0, lu, pol, kappa, eta, t, reward, term, term_value, gamma,
                          known, r_max, rel_tol, max_steps, 1)
@@ -481,7 +482,11 @@ def warm_solve(cert, lu, policy, kappa, eta, t, reward, term, term_value, gamma,
     policy[:] = pol
     finish_snapshot(cert, t, Q, V, H, policy, kappa, eta, known, term, tie_tol, scal[1])
     z_last[:] = z
-    return 2 if scal[5] - gm0 > 8.0 * (scal[4] - pe0) else 1
+    # Refactorize once GMRES has needed more than 8 iterations per evaluation since the
+    # last factorization (scal[8]: iterations then; scal[10]: evaluations since). Measured
+    # on the 38 x 38 and 100 x 100 rooms against a budget in factorization-equivalents.
+    scal[10] += _it + 1
+    return 2 if scal[5] - scal[8] > 8.0 * scal[10] else 1
 
 
 @numba.njit(cache=True)
@@ -537,13 +542,15 @@ class ExactReplanner:
         self.cert = (np.zeros((k, m, l)), np.zeros(n), np.full(k, -np.inf), np.zeros(k),
                      np.zeros(k), np.zeros(k * m + 1, np.int64), np.zeros(n, np.int64),
                      np.zeros((k, m)), np.zeros((k, m)),
-                     np.array([0.0, 0.0, 0.0, self.top, 0.0, 0.0, 0.0, 0.0]))
+                     np.array([0.0, 0.0, 0.0, self.top, 0.0, 0.0, 0.0, 0.0, 0.0, 1e9, 0.0]))
         self.lu = None
         self.valid = False
         self.certified = self.warm = self.full = self.fallback = self.refactors = 0
+        self.factor_seconds = self.full_seconds = 0.0
 
     # -- factorization -----------------------------------------------------------------
     def _factorize(self, policy, t, known):
+        start = time.perf_counter()
         rows, cols, vals, b = _policy_system(policy, self.kappa, self.eta, t, self.reward,
                                              self.term, self.term_value, self.gamma, known,
                                              self.r_max)
@@ -556,6 +563,17 @@ class ExactReplanner:
         self.lu = (L.indptr.astype(np.int64), L.indices.astype(np.int64), L.data.copy(),
                    U.indptr.astype(np.int64), U.indices.astype(np.int64), U.data.copy(), ud,
                    lu.perm_r.astype(np.int64), lu.perm_c.astype(np.int64))
+        seconds = time.perf_counter() - start
+        x = np.empty(self.n)
+        t1 = time.perf_counter()
+        _lu_solve(self.lu, b, x)
+        _apply(x, policy, self.kappa, self.eta, t, self.term, self.gamma, known, x)
+        per_it = max(time.perf_counter() - t1, 1e-7)
+        scal = self.cert[9]
+        scal[8] = scal[5]
+        scal[9] = seconds / per_it
+        scal[10] = 0.0
+        self.factor_seconds += seconds
         return b
 
     def _evaluate(self, policy, t, known, V):
@@ -582,19 +600,44 @@ class ExactReplanner:
 
     def full_solve(self, policy, t, known, Q, V, z, z_last, structure, max_iter):
         """Layer 3 in place. Returns (converged, evaluations)."""
+        start = time.perf_counter()
+        try:
+            return self._full_solve(policy, t, known, Q, V, z, z_last, structure, max_iter)
+        finally:
+            self.full_seconds += time.perf_counter() - start
+
+    def _full_solve(self, policy, t, known, Q, V, z, z_last, structure, max_iter):
         kappa, eta, term = self.kappa, self.eta, self.term
         trapped = (repair_proper(policy, kappa, eta, t, term, known) if self.gamma == 1.0
                    else np.zeros(self.n, bool))
         self.full += 1
         if not trapped.any():
-            x = np.empty(self.n)
+            x = V.copy()
+            x[~np.isfinite(x)] = self.r_max
+            slow = self.lu is None
             for it in range(1, 51):
-                if not self._evaluate(policy, t, known, x):
-                    break
+                # Evaluate: GMRES on the last LU from the last values when it converges
+                # quickly, else a fresh factorization.
+                fresh = slow
+                if not fresh:
+                    its, ok = _gmres(x, 0, self.lu, policy, kappa, eta, t, self.reward, term,
+                                     self.term_value, self.gamma, known, self.r_max,
+                                     RESIDUAL_TOL, GMRES_MAX, 1)
+                    scal = self.cert[9]
+                    scal[5] += its
+                    fresh = not ok or not bool(np.all(x <= self.top))
+                    scal[10] += 1
+                    slow = scal[5] - scal[8] > 8.0 * scal[10]
+                if fresh:
+                    if not self._evaluate(policy, t, known, x):
+                        break
+                    slow = False
                 ram_backup(x, kappa, eta, t, self.reward, term, self.term_value, self.gamma,
                            known, self.r_max, Q)
                 if not improve_policy(Q, policy, term, trapped, self.tie_tol):
                     V[:] = x
+                    if not fresh and slow:
+                        self.refactorize(policy, t, known)
                     finish_snapshot(self.cert, t, Q, V, self.H, policy, kappa, eta, known,
                                     term, self.tie_tol, self.cert[9][1])
                     z_last[:] = z
