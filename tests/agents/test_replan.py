@@ -213,3 +213,36 @@ def test_exact_path_passes_the_agent_contract(exact_path, cls):
     ram = env_of(layout).unwrapped.ram
     check_agent(lambda seed: cls.from_ram(ram, r_max=1.0, M=2, seed=seed),
                 lambda: env_of(layout), steps=200)
+
+
+def test_sparse_policy_value_equals_the_dense_one(monkeypatch):
+    from ramrl.experiments import runner
+
+    env = env_of(random_layout(4, 5, 3, 0.1))
+    ram = env.unwrapped.ram
+    agent = RAMRmax.from_ram(ram, r_max=1.0, M=2, seed=0)
+    run_episodes(env, agent, 5, env_seed=0)
+    start = int(env.unwrapped.start_state)
+    dense = runner.policy_value(ram, agent.Q_, start)
+    monkeypatch.setattr(runner, "DENSE_MAX", 0)
+    assert runner.policy_value(ram, agent.Q_, start) == pytest.approx(dense, abs=1e-12)
+    best = ramrl.solve(ram)
+    assert runner.policy_value(ram, best.Q, start) == pytest.approx(best.V[start], abs=1e-10)
+    rows = run_episodes(env, agent, 4, env_seed=None, eval_every=3)
+    assert [np.isnan(r["policy_value"]) for r in rows] == [True, True, False, False]
+
+
+def test_all_known_step_agrees_between_loops(exact_path):
+    seen = []
+    for seed in range(4):
+        layout = "slip: 0.2\n+-+-+-+\n|G . S|\n+-+-+-+\n" if seed == 0 else random_layout(
+            3, 4, seed, 0.1)
+        out = []
+        for compiled in (False, True):
+            env = env_of(layout)
+            agent = RAMRmax.from_ram(env.unwrapped.ram, r_max=1.0, M=1, seed=seed)
+            run_episodes(env, agent, 40, env_seed=seed, compiled=compiled)
+            out.append((agent.all_known_step_, agent.steps_))
+        assert out[0] == out[1]
+        seen.append(out[0][0])
+    assert max(seen) > 0

@@ -29,7 +29,21 @@ Choices the listing leaves open (all documented parameters):
   evaluation), warm-started from the previous policy, whenever the count change can affect
   Q -- i.e. unless the pair was unknown and is still unknown (then Q is r_max either way).
   At gamma = 1 with a non-negative reward (where policy iteration does not apply) value
-  iteration to ``tol`` is used instead (``planner="value-iteration"``).
+  iteration to ``tol`` is used instead (``planner="value-iteration"``). Up to
+  ``EXACT_SMALL_MAX`` = 200 states this is today's dense solve after every count change
+  (Figure 4, bit for bit); above, :class:`ramrl.planning.incremental.ExactReplanner`
+  answers each count change with the cheapest of a certificate that no tie set can have
+  changed (then ``Q_`` stays the last solve's), a GMRES policy iteration preconditioned
+  with the last sparse LU, or a full sparse policy iteration; either way the greedy tie
+  sets after every step are those of a from-scratch :func:`ramrl.solve` (the argument is
+  in that module's docstring). Nothing n x n is stored above ``DENSE_MAX`` states.
+* **When to replan** (``replan=``). ``"every"`` (default): after every count change that
+  can matter, as above (Algorithm 1 as written). ``"on-known"``: only when a pair becomes
+  known (counts and t keep growing in between, the policy stays the last solve's; the
+  original Rmax's schedule). ``"doubling"``: also when a known pair's count z reaches
+  2 z_last, z_last its count at the latest solve of any trigger (``z_last_``; UCRL2's
+  stopping rule): O(k m log z) solves instead of one per step. A change of knownness always
+  solves, with the properness repair. ``replan()`` forces a solve.
 * **Rewards** are given (the paper) or, with ``learn_reward=True``, estimated: r(c, a) as the
   mean reward of steps that did not enter a terminal state, and a terminal type's value as
   the mean of (reward - r(c, a)) over the steps that entered it from pairs (c, a) whose

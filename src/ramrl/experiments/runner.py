@@ -16,7 +16,9 @@ Columns of the returned rows (the schema of ``episodes.parquet``): ``episode`` (
 ``return``, ``steps``, ``outcome`` (``goal`` / ``pit`` / ``terminal`` / ``truncated``),
 ``known_pairs`` and ``pairs`` (Rmax learners; None otherwise), ``policy_value`` (the exact
 value from the start state of the agent's greedy policy after the episode, on the true
-model; NaN when that policy may never terminate from the start), ``wall_time`` (seconds).
+model, dense up to ``DENSE_MAX`` states and a sparse LU above; NaN when that policy may
+never terminate from the start, or in episodes skipped by ``eval_every``), ``wall_time``
+(seconds).
 """
 
 from __future__ import annotations
@@ -152,9 +154,54 @@ def policy_value(ram: RAM, Q: np.ndarray, start: int, gamma: float = 1.0) -> flo
     W = tied / tied.sum(axis=1, keepdims=True)
     arr = _ram_arrays(ram, None, None, None)
     if ram.n_states > DENSE_MAX:
-        raise ValidationError(f"policy_value is dense; n = {ram.n_states} > {DENSE_MAX}")
+        return _policy_value_sparse(W, int(start), arr, float(gamma))
     return float(_policy_value_dense(W, int(start), arr.kappa, arr.eta, arr.t, arr.reward,
                                      arr.term, arr.term_value, float(gamma)))
+
+
+def _policy_value_sparse(W, start, arr, gamma):
+    """:func:`_policy_value_dense` by a sparse LU (n > DENSE_MAX): the same system, rows of
+    states that may never terminate zeroed (NaN if the start is one of them). Exact up to
+    the LU's rounding (relative error ~1e-16 times the expected horizon)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from ramrl.planning.evaluation import _reach_backward
+
+    n, l = arr.eta.shape
+    live = ~arr.term
+    rows, cols, vals = [], [], []
+    b = np.where(arr.term, arr.term_value, 0.0)
+    for a in range(W.shape[1]):
+        w = W[:, a] * live
+        b = b + w * arr.reward[arr.kappa, a]
+        for o in range(l):
+            p = w * arr.t[arr.kappa, a, o]
+            keep = p > 0
+            rows.append(np.flatnonzero(keep))
+            cols.append(arr.eta[keep, o])
+            vals.append(p[keep])
+    P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(n, n))
+    if gamma == 1.0:
+        can_end = _reach_backward(P, arr.term)
+        bad = _reach_backward(P, ~can_end)
+        if bad[start]:
+            return float("nan")
+        keep_rows = sp.diags((~bad).astype(np.float64))
+        P = keep_rows @ P
+        b = np.where(bad, 0.0, b)
+    A = (sp.identity(n, format="csc") - gamma * P).tocsc()
+    try:
+        V = spla.splu(A).solve(b)
+    except RuntimeError:            # singular to working precision
+        return float("nan")
+    top = float(arr.term_value[arr.term].max()) if arr.term.any() else -np.inf
+    v = float(V[start])
+    if not np.isfinite(v) or (gamma == 1.0 and np.isfinite(top)
+                              and v > top + 1e-9 * max(1.0, abs(top))):
+        return float("nan")
+    return v
 
 
 # ---------------------------------------------------------------------------------------
@@ -353,7 +400,8 @@ def _outcome_name(base: Any, s: int, terminated: bool, truncated: bool) -> str:
 def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | None,
                  max_episode_steps: int | None = None, compiled: bool | None = None,
                  value_gamma: float | None = None,
-                 on_episode: Callable[[int], None] | None = None) -> list[dict[str, Any]]:
+                 on_episode: Callable[[int], None] | None = None,
+                 eval_every: int = 1) -> list[dict[str, Any]]:
     """Run ``episodes`` episodes and return one row (a dict) per episode.
 
     Args:
@@ -368,10 +416,16 @@ def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | Non
         compiled: use the compiled loop (default: whenever it applies, see module doc).
         value_gamma: discount for ``policy_value`` (default: the agent's gamma, or 1).
         on_episode: called with the episode index after each episode (progress bars).
+        eval_every: compute ``policy_value`` after every ``eval_every``-th episode (and the
+            last); NaN in the others. Above ``DENSE_MAX`` states it is a sparse LU solve
+            (seconds at n = 10^6), hence the option.
 
     Returns:
         A list of dicts with the columns in the module docstring.
     """
+    if isinstance(eval_every, bool) or not isinstance(eval_every, int | np.integer) \
+            or eval_every < 1:
+        raise ValidationError(f"eval_every must be a positive integer, got {eval_every!r}")
     base = env.unwrapped
     ram = getattr(base, "ram", None)
     if compiled is None:
@@ -410,7 +464,8 @@ def run_episodes(env: gym.Env, agent: Any, episodes: int, *, env_seed: int | Non
             "pairs": agent.pairs_ if is_rmax else None,
             "policy_value": (policy_value(ram, agent.Q_, int(base.start_state), gamma)
                              if ram is not None and hasattr(base, "start_state")
-                             and ram.n_states <= DENSE_MAX else float("nan")),
+                             and ((episode + 1) % eval_every == 0 or episode == episodes - 1)
+                             else float("nan")),
         }
         row["wall_time"] = time.perf_counter() - t0
         rows.append(row)
@@ -465,6 +520,7 @@ def _compiled_episode_exact(base, agent, s, cap, mode, stats, t0):
     amb = {"split": 0, "count-all": 1, "raise": 2}[getattr(agent, "ambiguity", "split")]
     ret, steps, status = 0.0, 0, 3
     start = s
+    all_known = -1
     while status in (3, 4) and steps < cap:
         if mode == 2:
             while agent._eta.shape[1] < eta.shape[1]:
@@ -479,7 +535,10 @@ def _compiled_episode_exact(base, agent, s, cap, mode, stats, t0):
             agent.Q_, agent.V_, ex.H, agent.policy_, agent._live_pairs, stats,
             agent._replan_code, agent.z_last_, ex.valid, cert, lu, ret)
         ret = r
+        if all_known < 0 and stats[3] >= 0:
+            all_known = steps + int(stats[3])
         steps += int(k_steps)
+        stats[3] = -1.0
         if status == 4:
             agent._exact.refactorize(agent.policy_, agent.t_hat_, agent.known_)
             if term[s]:
@@ -505,9 +564,8 @@ def _compiled_episode_exact(base, agent, s, cap, mode, stats, t0):
     agent.plan_certified_ += int(stats[1])
     agent.steps_ += int(steps)
     agent.plan_seconds_ += time.perf_counter() - t0
-    if agent.all_known_step_ < 0 and stats[3] >= 0:
-        # stats[3] counts steps within the last call only; good enough as a diagnostic
-        agent.all_known_step_ = agent.steps_
+    if agent.all_known_step_ < 0 and all_known >= 0:
+        agent.all_known_step_ = agent.steps_ - int(steps) + all_known
     if status < 0:
         agent._after_step(status if status != -5 else -1, 0, 0.0, start, 0, int(s))
     return ret, int(steps), int(s)
