@@ -35,9 +35,10 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def one_run(N: int, seed: int, replan: str, budget_s: float) -> dict:
     sys.path.insert(0, HERE)
+    from _worlds import greedy_value, room_env
+
     import ramrl
     import ramrl.experiments.runner as runner
-    from _worlds import greedy_value, room_env
 
     runner.policy_value = lambda *a, **k: float("nan")     # not timed
     # warm-up (numba cache)
