@@ -11,8 +11,10 @@ Learner: RAM-Rmax, M = 5, r_max = 1, gamma = 1, with each schedule (the old code
 "every"). One run = a fresh learner (agent and environment seeded with the run's seed) for
 whole episodes until the *elbow*: the first episode after which the greedy policy's exact
 value from the start (tie-averaged, true model, sparse LU; not timed) is within 10% of
-V*(start) (>= V* - 0.1 |V*|), or until the run has used ``--budget-s`` seconds (then the
-row says "budget"). Time = the wall time of the episodes (planning included; the
+V*(start) (>= V* - 0.1 |V*|; evaluated after each of the first 50 episodes, then after
+every ceil(e / 50)-th, so the elbow found may be a little late), or until the run has used
+``--budget-s`` seconds of timed episodes (or 3x that in wall time; then the row says
+"budget"). Time = the wall time of the episodes (planning included; the
 policy-value evaluation excluded, also the one ``run_episodes`` itself does, which is
 patched out); us / step = time / steps. Each configuration runs in its own subprocess
 (``PYTHONPATH`` = the code measured), after one untimed warm-up episode on a 9x9 world
@@ -52,12 +54,15 @@ def one_run(N: int, seed: int, replan: str, budget_s: float) -> dict:
     params = {"r_max": 1.0, "M": 5} | ({} if replan == "every" else {"replan": replan})
     agent = runner.make_agent("ram-rmax", ram, params, seed)
     steps, spent, episodes, value, status = 0, 0.0, 0, float("nan"), "budget"
-    while spent < budget_s:
+    wall0 = time.perf_counter()
+    while spent < budget_s and time.perf_counter() - wall0 < 3 * budget_s:
         t0 = time.perf_counter()
         row = runner.run_episodes(env, agent, 1, env_seed=seed if episodes == 0 else None)[0]
         spent += time.perf_counter() - t0
         steps += row["steps"]
         episodes += 1
+        if episodes > 50 and episodes % -(-episodes // 50):
+            continue            # evaluations thin out: every ceil(e / 50)-th episode
         value = greedy_value(ram, agent.Q_, start)
         if value >= v_star - 0.1 * abs(v_star):
             status = "elbow"
