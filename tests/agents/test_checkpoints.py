@@ -124,7 +124,7 @@ def test_version_2_layout(tmp_path):
     assert set(meta["model_params"]) | {"kappa", "eta", "reward", "terminal"} == set(
         RAMRmax._model_params)
     assert set(meta["run_params"]) == set(RAMRmax._run_params) == {"seed", "planner", "tol",
-                                                                    "max_iter"}
+                                                                    "max_iter", "replan"}
     assert meta["scalars"]["episode_open"] is True
     assert all(info.compress_type == zipfile.ZIP_STORED
                for info in zipfile.ZipFile(path).infolist())

@@ -25,7 +25,6 @@ import re
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
 import click
@@ -112,8 +111,9 @@ INF = math.inf
 
 
 def _report() -> Any:
-    return SimpleNamespace(done=[("a", 0)], skipped=[], failed=[], total=1,
-                           failure_message=lambda: None)
+    from ramrl.experiments.sweep import SweepReport
+
+    return SweepReport(out_dir=Path("."), total=1, done=[("a", 0)], complete=True)
 
 
 def _figure4_result(*args: Any, **kwargs: Any) -> dict[str, Any]:
@@ -130,6 +130,10 @@ def _lower_bounds_result(*args: Any, **kwargs: Any) -> dict[str, Any]:
     return {"frame": frame, "slopes": slopes, "paths": {}, "seconds": 0.0}
 
 
+def _learned_types_result(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    return {"summary": {}, "files": [], "seconds": 0.0}
+
+
 def _robot_result(*args: Any, **kwargs: Any) -> dict[str, Any]:
     return {"claims": {}, "figures": [], "seconds": 0.0, "summary": pd.DataFrame()}
 
@@ -142,8 +146,11 @@ def _sample_complexity_report(*args: Any, **kwargs: Any) -> dict[str, Any]:
             "params": {"n": 1, "m": 1, "k": 1, "l": 1}}
 
 
-def _episodes(*args: Any, **kwargs: Any) -> pd.DataFrame:
-    return pd.DataFrame({"agent": ["a"], "experiment": [0]})
+def _loaded(*args: Any, **kwargs: Any) -> Any:
+    from ramrl.experiments.storage import LoadedResults
+
+    return LoadedResults(episodes=pd.DataFrame({"agent": ["a"], "experiment": [0]}),
+                         experiments={"a": 1}, expected={"a": 1})
 
 
 @dataclass
@@ -176,7 +183,7 @@ COMMANDS: dict[tuple[str, ...], Spec] = {
                     [("ramrl.analysis.maze_plot", "save_layout_figure", lambda *a, **k: None)]),
     ("run",): Spec(_spec_file, [("ramrl.experiments.sweep", "run_sweep",
                                  lambda *a, **k: _report())]),
-    ("plot",): Spec(_results_dir, [("ramrl.experiments.storage", "load_episodes", _episodes),
+    ("plot",): Spec(_results_dir, [("ramrl.experiments.storage", "load_results", _loaded),
                                    ("ramrl.analysis.plots", "plot_learning_curves",
                                     lambda *a, **k: [])]),
     ("bounds",): Spec(lambda t: [], [("ramrl.bounds", "theorem1", None)],
@@ -194,6 +201,9 @@ COMMANDS: dict[tuple[str, ...], Spec] = {
         ("ramrl.studies.figure5", "reproduce_figure5", _robot_result)]),
     ("reproduce", "robot-resolution"): Spec(lambda t: ["--out", str(t / "out")], [
         ("ramrl.studies.robot_resolution", "reproduce_robot_resolution", _robot_result)]),
+    ("reproduce", "learned-types"): Spec(lambda t: ["--out", str(t / "out")], [
+        ("ramrl.studies.learned_types", "reproduce_learned_types", _learned_types_result),
+        ("ramrl.studies.learned_types", "summary_markdown", lambda summary: "")]),
 }
 
 

@@ -141,6 +141,10 @@ class AgentBase:
 
     _model_params: ClassVar[tuple[str, ...]] = ()
     _run_params: ClassVar[tuple[str, ...]] = ()
+    #: Learned state added since checkpoint version 1, and what a version-1 file stands for:
+    #: an array name -> the entry it starts as a copy of; a scalar name -> its value.
+    _v1_array_defaults: ClassVar[dict[str, str]] = {}
+    _v1_scalar_defaults: ClassVar[dict[str, Any]] = {}
     _episode_open: bool = False
     rng_: np.random.Generator
 
@@ -482,7 +486,11 @@ def _read_archive(path: str | os.PathLike, agent: AgentBase | None,
                 if k not in spec:
                     fail(k, f"unknown entry (this {cls.__name__} expects "
                             f"{sorted(spec)})")
+            filled = {k: src for k, src in cls._v1_array_defaults.items()
+                      if version == 1 and k not in headers and src in headers}
             for k, (want_shape, want_dtype) in spec.items():
+                if k in filled:
+                    k = filled[k]      # checked as the entry it is a copy of
                 if k not in headers:
                     fail(k, "missing from the checkpoint")
                 _info, shape, dtype, _ = headers[k]
@@ -511,7 +519,10 @@ def _read_archive(path: str | os.PathLike, agent: AgentBase | None,
         state: dict[str, Any] = {}
         if spec is not None:
             for k in spec:
-                state[k] = _read_member(zf, headers[k][0], fail)
+                if k not in filled:
+                    state[k] = _read_member(zf, headers[k][0], fail)
+            for k, src in filled.items():
+                state[k] = state[src].copy()
     state.update(scalars)
     state["rng"] = rng
     return _Checkpoint(version, model, run, state)
@@ -652,6 +663,8 @@ def _meta_v1(fail: Fail, meta: dict, cls: type[AgentBase]):
     if "episode_open" in scalars:
         fail("episode_open", "unknown key in a version-1 checkpoint")
     scalars["episode_open"] = False        # version 1 did not record it
+    for key, value in cls._v1_scalar_defaults.items():
+        scalars.setdefault(key, value)
     return model, run, scalars, rng
 
 

@@ -41,7 +41,14 @@ import click
 import numpy as np
 import pandas as pd
 
-from ramrl._click import RamrlCommand
+from ramrl._click import (
+    MAX_EXPERIMENTS,
+    MAX_RUNS,
+    MAX_SEED,
+    MAX_WORKERS,
+    BoundedInt,
+    RamrlCommand,
+)
 from ramrl._json import jsonable
 
 __all__ = ["TARGETS", "LTUnit", "command", "learned_types_units", "reproduce_learned_types",
@@ -591,19 +598,20 @@ def reproduce_learned_types(out_dir: str | os.PathLike, *, quick: bool = False,
               type=click.Path(file_okay=False), help="Results folder (resumable).")
 @click.option("--quick", is_flag=True, help="A seconds-long run (CI): 2 x 15 runs, small "
                                             "sweeps.")
-@click.option("--experiments", default=None, type=click.IntRange(1),
+@click.option("--experiments", default=None, type=BoundedInt(1, MAX_EXPERIMENTS),
               help="Seeds of the main comparison [default 10; quick 2].")
-@click.option("--runs", default=None, type=click.IntRange(1),
+@click.option("--runs", default=None, type=BoundedInt(1, MAX_RUNS),
               help="Runs per seed [default 500; quick 15].")
-@click.option("--id-seeds", default=None, type=click.IntRange(1),
+@click.option("--id-seeds", default=None, type=BoundedInt(1, MAX_EXPERIMENTS),
               help="Seeds of the identification part [default 50; quick 2].")
-@click.option("--sweep-seeds", default=None, type=click.IntRange(1),
+@click.option("--sweep-seeds", default=None, type=BoundedInt(1, MAX_EXPERIMENTS),
               help="Seeds per point of the F and D sweeps [default 5; quick 1].")
-@click.option("--sweep-runs", default=None, type=click.IntRange(1),
+@click.option("--sweep-runs", default=None, type=BoundedInt(1, MAX_RUNS),
               help="Runs per seed of the sweeps [default: --runs].")
-@click.option("--workers", default=1, show_default=True, type=click.IntRange(1),
+@click.option("--workers", default=1, show_default=True, type=BoundedInt(1, MAX_WORKERS),
               help="Worker processes.")
-@click.option("--seed", "root_seed", default=2009, show_default=True, type=int,
+@click.option("--seed", "root_seed", default=2009, show_default=True,
+              type=BoundedInt(0, MAX_SEED),
               help="Root seed.")
 @click.option("--progress", is_flag=True, help="Print a line per finished unit.")
 def command(out: str, quick: bool, experiments: int | None, runs: int | None,
