@@ -101,6 +101,10 @@ def test_unknown_keys_name_key_file_and_line(tmp_path, old, new, key, needle):
 @pytest.mark.parametrize("old, new, key, needle, match", [
     ("experiments = 10", 'experiments = "10"', "experiments", "experiments", "string '10'"),
     ("experiments = 10", "experiments = 0", "experiments", "experiments", ">= 1, got 0"),
+    ("experiments = 10", "experiments = 100000000000", "experiments", "experiments",
+     "at most 10,000"),
+    ("episodes = 500", "episodes = 10000000000", "agents[0].episodes", "episodes = 1000000",
+     "at most 1,000,000"),
     ("root_seed = 2007", "root_seed = true", "root_seed", "root_seed", "boolean True"),
     ("root_seed = 2007", "root_seed = -1", "root_seed", "root_seed", ">= 0"),
     ("episodes = 3000", "episodes = 1.5", "agents[1].episodes", "episodes = 1.5", "float 1.5"),

@@ -48,6 +48,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, TypeVar
 
+from ramrl._click import MAX_EXPERIMENTS, MAX_RUNS  # the same limits as the CLI's
 from ramrl._files import CONFIG_MAX_BYTES, read_text_limited
 from ramrl.errors import ConfigError
 
@@ -214,11 +215,13 @@ def _type_name(value: object) -> str:
             int: "integer", float: "float"}.get(type(value), type(value).__name__)
 
 
-def _want_int(path: str, value: object, low: int) -> Problem:
+def _want_int(path: str, value: object, low: int, high: int | None = None) -> Problem:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
         return path, f"expected an integer >= {low}, got {_type_name(value)} {value!r}"
     if int(value) < low:
         return path, f"expected an integer >= {low}, got {value!r}"
+    if high is not None and int(value) > high:
+        return path, f"expected at most {high:,} (ramrl's limit), got {value!r}"
     return None
 
 
@@ -274,13 +277,13 @@ def _check_agent(agent: AgentConfig, path: str) -> Problem:
                       "with '_', '-' or '.')")
             or _want_str(_join(path, "kind"), agent.kind)
             or _want_table(_join(path, "params"), agent.params)
-            or _want_int(_join(path, "episodes"), agent.episodes, 1))
+            or _want_int(_join(path, "episodes"), agent.episodes, 1, MAX_RUNS))
 
 
 def _check_sweep(cfg: SweepConfig, path: str) -> Problem:
     problem = (_want_str(_join(path, "name"), cfg.name)
                or _want_int(_join(path, "root_seed"), cfg.root_seed, 0)
-               or _want_int(_join(path, "experiments"), cfg.experiments, 1)
+               or _want_int(_join(path, "experiments"), cfg.experiments, 1, MAX_EXPERIMENTS)
                or _want_str(_join(path, "unit_fn"), cfg.unit_fn, _DOTTED,
                             "a dotted path 'package.module.function'")
                or (None if isinstance(cfg.shared_env_stream, bool) else (
