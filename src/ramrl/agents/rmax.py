@@ -36,8 +36,9 @@ class Rmax(RAMRmax):
         reward: (n, m) float, R(s, a); for terminal s, R[s, 0] is its value (the RAM
             convention; see :mod:`ramrl.ram`).
         terminal: (n,) bool, the terminal states.
-        r_max, M, gamma, seed, ambiguity, freeze_at_M, learn_reward, planner, tol, max_iter,
-            replan: as for :class:`ramrl.agents.RAMRmax`.
+        r_max, M, gamma, seed, ambiguity, freeze_at_M, learn_reward: as for
+            :class:`ramrl.agents.RAMRmax`.
+        planner, tol, max_iter, replan: as for :class:`ramrl.agents.RAMRmax`.
         slots: initial number of successor slots per state (grows as needed).
 
     Attributes (learned state, besides RAM-Rmax's):
