@@ -189,6 +189,8 @@ COMMANDS: dict[tuple[str, ...], Spec] = {
     ("bounds",): Spec(lambda t: [], [("ramrl.bounds", "theorem1", None)],
                       required={"states": ["10"], "actions": ["2"], "types": ["2"],
                                 "outcomes": ["2"]}),
+    ("generate",): Spec(lambda t: ["maze", "9"], [
+        ("ramrl.cli.generate", "generate_layout", lambda *a, **k: TINY_LAYOUT)]),
     ("sample-complexity",): Spec(lambda t: [], [
         ("ramrl.experiments.sample_complexity", "sample_complexity_report",
          _sample_complexity_report)]),

@@ -12,7 +12,7 @@ from __future__ import annotations
 import click
 
 from ramrl._version import __version__
-from ramrl.cli import bounds, experiments, models
+from ramrl.cli import bounds, experiments, generate, models
 from ramrl.cli._base import RamrlGroup
 from ramrl.cli.reproduce import reproduce
 
@@ -27,5 +27,5 @@ def main() -> None:
 
 
 for _command in (models.size, models.solve, models.show, experiments.run, experiments.plot,
-                 bounds.bounds, bounds.sample_complexity, reproduce):
+                 bounds.bounds, bounds.sample_complexity, generate.generate, reproduce):
     main.add_command(_command)
