@@ -81,6 +81,7 @@ nav:
       - Reliability: reliability.md
       - Grid-world layouts: layouts.md
       - Performance: performance.md
+      - Scaling study: scaling.md
   # BEGIN api nav (docs/_scripts/gen_api_pages.py)
   - API reference:
       - api/index.md
@@ -94,6 +95,7 @@ nav:
       - Planning (layer 2):
           - ramrl.planning: api/ramrl.planning.md
           - ramrl.planning.evaluation: api/ramrl.planning.evaluation.md
+          - ramrl.planning.incremental: api/ramrl.planning.incremental.md
           - ramrl.planning.kernels: api/ramrl.planning.kernels.md
           - ramrl.planning.solvers: api/ramrl.planning.solvers.md
       - Environments (layer 3):
@@ -109,6 +111,7 @@ nav:
           - ramrl.agents: api/ramrl.agents.md
           - ramrl.agents.base: api/ramrl.agents.base.md
           - ramrl.agents.explorer: api/ramrl.agents.explorer.md
+          - ramrl.agents.met_ram_rmax: api/ramrl.agents.met_ram_rmax.md
           - ramrl.agents.q_learning: api/ramrl.agents.q_learning.md
           - ramrl.agents.ram_rmax: api/ramrl.agents.ram_rmax.md
           - ramrl.agents.rmax: api/ramrl.agents.rmax.md
@@ -132,12 +135,15 @@ nav:
           - ramrl.studies: api/ramrl.studies.md
           - ramrl.studies.figure4: api/ramrl.studies.figure4.md
           - ramrl.studies.figure5: api/ramrl.studies.figure5.md
+          - ramrl.studies.grid_scaling: api/ramrl.studies.grid_scaling.md
+          - ramrl.studies.learned_types: api/ramrl.studies.learned_types.md
           - ramrl.studies.lower_bounds: api/ramrl.studies.lower_bounds.md
           - ramrl.studies.robot_resolution: api/ramrl.studies.robot_resolution.md
       - Command line (layer 7):
           - ramrl.cli: api/ramrl.cli.md
           - ramrl.cli.bounds: api/ramrl.cli.bounds.md
           - ramrl.cli.experiments: api/ramrl.cli.experiments.md
+          - ramrl.cli.generate: api/ramrl.cli.generate.md
           - ramrl.cli.main: api/ramrl.cli.main.md
           - ramrl.cli.models: api/ramrl.cli.models.md
           - ramrl.cli.reproduce: api/ramrl.cli.reproduce.md

@@ -138,6 +138,11 @@ def _robot_result(*args: Any, **kwargs: Any) -> dict[str, Any]:
     return {"claims": {}, "figures": [], "seconds": 0.0, "summary": pd.DataFrame()}
 
 
+def _grid_scaling_result(*args: Any, **kwargs: Any) -> dict[str, Any]:
+    return {"summary": {"groups": [], "targets": {}, "units": 0, "censored_units": 0},
+            "files": [], "seconds": 0.0}
+
+
 def _sample_complexity_report(*args: Any, **kwargs: Any) -> dict[str, Any]:
     side = {"rough": {"steps": INF, "M": INF}, "explicit": {"M": INF}}
     return {"measured": {"non_eps_optimal_steps": 1, "steps": 2, "episodes": 1,
@@ -203,6 +208,8 @@ COMMANDS: dict[tuple[str, ...], Spec] = {
         ("ramrl.studies.figure5", "reproduce_figure5", _robot_result)]),
     ("reproduce", "robot-resolution"): Spec(lambda t: ["--out", str(t / "out")], [
         ("ramrl.studies.robot_resolution", "reproduce_robot_resolution", _robot_result)]),
+    ("reproduce", "grid-scaling"): Spec(lambda t: ["--out", str(t / "out")], [
+        ("ramrl.studies.grid_scaling", "reproduce_grid_scaling", _grid_scaling_result)]),
     ("reproduce", "learned-types"): Spec(lambda t: ["--out", str(t / "out")], [
         ("ramrl.studies.learned_types", "reproduce_learned_types", _learned_types_result),
         ("ramrl.studies.learned_types", "summary_markdown", lambda summary: "")]),

@@ -15,6 +15,7 @@ lower-bounds        "Learning Problems and Analysis": the combination-lock bound
 figure5             Figures 1 and 5: the robot, RAM-Rmax vs Rmax
 robot-resolution    the robot at finer discretizations
 learned-types       the paper's future work: MetRAMRmax learns the types (issue 13)
+grid-scaling        issue 11: compute and samples as generated worlds grow to 10^6 states
 ==================  ======================================================================
 """
 

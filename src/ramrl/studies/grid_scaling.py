@@ -45,12 +45,13 @@ ram-rmax-every             9, 30, 35, 100, 316
 rmax, q-learning           9, 30, 35, 100
 =========================  =============================
 
-69 units. N = 35 is there for the paper's claim (15x the states of N = 9). **Default wall
-time: at most 2 hours** (``max_hours``): units run cheapest first on ``workers`` processes,
-and a unit started when less than ``budget_s`` of the study's time is left gets only the
-time left; a unit cut that way is censored with status ``deadline`` and is run again (with
-its full budget) when the command is repeated, whereas units that finished or were censored
-by their own budget are kept (the study is resumable: ``units/<name>.json``).
+75 units. N = 35 is there for the paper's claim (15x the states of N = 9). **Default wall
+time: at most 2 hours** (``max_hours``; plus at most 2 minutes of grace for a unit killed
+inside an episode, and the tables): units run cheapest first on ``workers`` processes, and a
+unit that would run past the study's deadline (its warm-up, build and V* solve included)
+gets only the time left; a unit cut that way is censored with status ``deadline`` and is
+run again (with its full budget) when the command is repeated, whereas units that finished
+or were censored by their own budget are kept (the study is resumable: ``units/<name>.json``).
 
 ``--quick`` (CI): N = 9 and 15, seed 0, every learner, budget 5 s, 100 runs, ~30-60 s.
 
@@ -257,8 +258,10 @@ def run_unit(unit: GridUnit, units_dir: str | Path | None = None,
             eval_s[0] += time.perf_counter() - t
 
     runner.policy_value = timed_value        # this process only: the unit's own worker
-    budget = unit.budget_s if deadline_s is None else min(unit.budget_s, deadline_s)
-    cut_by_deadline = deadline_s is not None and deadline_s < unit.budget_s
+    # The study's deadline counts the warm-up, the build and V* too.
+    left = None if deadline_s is None else deadline_s - (time.perf_counter() - t_unit)
+    budget = unit.budget_s if left is None else max(0.0, min(unit.budget_s, left))
+    cut_by_deadline = left is not None and left < unit.budget_s
     episodes: list[dict[str, Any]] = []
     status, good = "max-runs", 0
     inflight: dict[str, Any] = {}
@@ -456,19 +459,16 @@ def _run_all(out: Path, units: list[GridUnit], workers: int, max_hours: float,
     ctx = multiprocessing.get_context("fork")
     t_start = time.perf_counter()
     deadline = t_start + 3600.0 * max_hours
-    running: dict[str, tuple[Any, GridUnit, float, bool]] = {}
+    running: dict[str, tuple[Any, GridUnit, float, bool, float, float | None]] = {}
     done = 0
     pending = list(todo)
     while pending or running:
         while pending and len(running) < workers:
             unit = pending.pop(0)
-            left = deadline - time.perf_counter()
-            cut = left < unit.budget_s
-            proc = ctx.Process(target=_worker, args=(unit, str(units_dir),
-                                                     max(left, 0.0) if cut else None))
+            left = max(deadline - time.perf_counter(), 0.0)
+            proc = ctx.Process(target=_worker, args=(unit, str(units_dir), left))
             proc.start()
-            budget = max(left, 0.0) if cut else unit.budget_s
-            running[unit.name] = (proc, unit, budget, cut, time.perf_counter(), None)
+            running[unit.name] = (proc, unit, left, False, time.perf_counter(), None)
         time.sleep(0.2)
         for name, (proc, unit, budget, cut, spawned, began) in list(running.items()):
             now = time.perf_counter()
@@ -477,9 +477,10 @@ def _run_all(out: Path, units: list[GridUnit], workers: int, max_hours: float,
                 began = now
                 running[name] = (proc, unit, budget, cut, spawned, began)
             grace = min(120.0, max(5.0, 0.25 * unit.budget_s))
-            late = (now > began + budget + grace if began is not None
-                    else now > spawned + _SETUP_LIMIT_S + budget)
-            if proc.exitcode is None and late:
+            ends = min(began + unit.budget_s if began is not None
+                       else spawned + _SETUP_LIMIT_S + unit.budget_s, deadline)
+            cut = ends == deadline
+            if proc.exitcode is None and now > ends + grace:
                 proc.kill()
                 proc.join()
                 _killed(units_dir, unit, unit.budget_s + grace, cut)
