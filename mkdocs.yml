@@ -81,6 +81,7 @@ nav:
       - Reliability: reliability.md
       - Grid-world layouts: layouts.md
       - Performance: performance.md
+      - Scaling study: scaling.md
   # BEGIN api nav (docs/_scripts/gen_api_pages.py)
   - API reference:
       - api/index.md
@@ -134,6 +135,7 @@ nav:
           - ramrl.studies: api/ramrl.studies.md
           - ramrl.studies.figure4: api/ramrl.studies.figure4.md
           - ramrl.studies.figure5: api/ramrl.studies.figure5.md
+          - ramrl.studies.grid_scaling: api/ramrl.studies.grid_scaling.md
           - ramrl.studies.learned_types: api/ramrl.studies.learned_types.md
           - ramrl.studies.lower_bounds: api/ramrl.studies.lower_bounds.md
           - ramrl.studies.robot_resolution: api/ramrl.studies.robot_resolution.md
@@ -141,6 +143,7 @@ nav:
           - ramrl.cli: api/ramrl.cli.md
           - ramrl.cli.bounds: api/ramrl.cli.bounds.md
           - ramrl.cli.experiments: api/ramrl.cli.experiments.md
+          - ramrl.cli.generate: api/ramrl.cli.generate.md
           - ramrl.cli.main: api/ramrl.cli.main.md
           - ramrl.cli.models: api/ramrl.cli.models.md
           - ramrl.cli.reproduce: api/ramrl.cli.reproduce.md
