@@ -4,11 +4,18 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pandas as pd
 from click.testing import CliRunner
 
 from ramrl.studies import study_names
-from ramrl.studies.learned_types import command, learned_types_units, reproduce_learned_types
+from ramrl.studies.learned_types import (
+    _settled_run,
+    command,
+    determining_sets,
+    learned_types_units,
+    reproduce_learned_types,
+)
 
 COLUMNS = ["agent", "experiment", "seed", "episode", "return", "steps", "outcome",
            "known_pairs", "pairs", "policy_value", "wall_time"]
@@ -23,10 +30,25 @@ def test_registered_and_units():
     # F = 5, D = 1 is the main part: the sweeps reuse its first 5 seeds.
     assert parts["F"] == 5 * 4 and parts["D"] == 5 * 2
     assert parts["cost"] == 3
+    # The robot part: 10 experiments x (MetRAMRmax, RAM-Rmax), Figure 5's settings.
+    robot = [u for u in units if u.part == "robot"]
+    assert len(robot) == 20 and {u.runs for u in robot} == {50}
+    assert {u.resolution for u in robot} == {(40, 40, 10)} and {u.D for u in robot} == {1}
+
+
+def test_determining_sets_and_settled_run():
+    feats = np.array([[0, 0, 1], [0, 1, 0], [1, 2, 1], [1, 3, 0], [0, 0, 0]])
+    kappa = np.array([0, 0, 1, 1, 2])
+    live = np.array([True, True, True, True, False])
+    det = determining_sets(feats, ["a", "b", "c"], kappa, live, D=1)
+    # a is the type; b refines it (finer values); c does not; {} pools two types.
+    assert det == {"": False, "a": True, "b": True, "c": False}
+    assert _settled_run([False, True, False, True, True]) == 4
+    assert _settled_run([True, True]) == 1 and _settled_run([True, False]) is None
 
 
 def test_tiny_run_resumes_and_reports(tmp_path):
-    kw = dict(quick=True, experiments=1, runs=4, sweep_runs=3)
+    kw = dict(quick=True, experiments=1, runs=4, sweep_runs=3, robot_runs=2)
     first = reproduce_learned_types(tmp_path, **kw)
     s = first["summary"]
     assert set(s["main"]) == {"met-ram-rmax", "ram-rmax", "rmax"}
@@ -35,6 +57,16 @@ def test_tiny_run_resumes_and_reports(tmp_path):
     episodes = pd.read_parquet(tmp_path / "episodes.parquet")
     assert COLUMNS == list(episodes.columns[:len(COLUMNS)])
     assert {"survivors", "best_hypothesis", "fallback"} <= set(episodes.columns)
+    # The robot part: per-run hypotheses, the chosen set, both targets marked.
+    robot = pd.read_parquet(tmp_path / "robot_episodes.parquet")
+    assert set(robot.agent) == {"met-ram-rmax", "ram-rmax"} and len(robot) == 4
+    met = robot[robot.agent == "met-ram-rmax"]
+    assert met.best_hypothesis.notna().all() and (met.survivors >= 1).all()
+    r = s["robot"]
+    assert r["resolution"] == "15x15x8" and r["runs"] == 2
+    assert isinstance(r["settled_within"]["met"], bool)
+    assert isinstance(r["cumulative_reward"]["met"], bool)
+    assert "robot" in (tmp_path / "summary.md").read_text()
     assert (tmp_path / "summary.md").read_text().count("met") >= 1
     assert json.loads((tmp_path / "summary.json").read_text())["config"]["runs"] == 4
     # Resume: nothing is recomputed, the same numbers come back.

@@ -22,8 +22,20 @@ per unit under ``units/`` so that an interrupted run resumes:
 
 The elbow is Figure 4's (:func:`ramrl.studies.figure4.elbow`): the first run after which the
 greedy policy's exact value stays >= 0.9 V*(start). The targets of the issue are checked in
-``summary.json`` / ``summary.md``, each marked met or not. The robot part of the issue is not
-implemented (docs/learned-types.md says so).
+``summary.json`` / ``summary.md``, each marked met or not.
+
+* **robot**: MetRAMRmax (D = 1, the robot's 8 candidate features
+  :attr:`ramrl.envs.robot.RobotNavigationEnv.features`) vs RAM-Rmax with kappa given (the
+  robot's own types; Figure 5's unit, :func:`ramrl.studies._robot.run_unit`) on
+  ``RobotNavigationEnv`` at Figure 5's settings: M = 4, gamma = 1, ``robot_runs`` runs
+  (default 50), ``robot_experiments`` seeds (default 10), 40 x 40 x 10, Figure 5's root
+  seed 2007 (both learners of an experiment face the same seeds). MetRAMRmax counts the
+  measured outcome (``info["outcome"]``) like Figure 5's RAM-Rmax. Per run: the best
+  hypothesis, the survivors and whether the best determines the surface
+  (:func:`determining_sets`). Written as ``robot_episodes.parquet`` / ``.csv``; the summary
+  gives the chosen set per experiment, the run at which it settled (first run after which
+  the best hypothesis always determines the surface) and the cumulative reward beside
+  RAM-Rmax's.
 """
 
 from __future__ import annotations
@@ -49,10 +61,12 @@ from ramrl._click import (
     BoundedInt,
     RamrlCommand,
 )
+from ramrl._click import ROBOT_RESOLUTION as ROBOT_RESOLUTION_TYPE
 from ramrl._json import jsonable
 
-__all__ = ["TARGETS", "LTUnit", "command", "learned_types_units", "reproduce_learned_types",
-           "run_unit", "settle", "summarize"]
+__all__ = ["ROBOT_TARGETS", "TARGETS", "LTUnit", "command", "determining_sets",
+           "learned_types_units", "reproduce_learned_types", "run_unit", "settle", "summarize",
+           "summarize_robot"]
 
 ENV_ID = "ramrl/MarbleMazeIce-v0"
 #: The issue's targets (issue 13, "Targets").
@@ -63,6 +77,7 @@ TARGETS = {
     "cost_ratio_max": 10.0,            # seconds per step <= 10 x RAM-Rmax's
 }
 _NAMED = 5          # surface + the four named distractors
+_ROBOT_F = 8        # the robot's candidate features (RobotNavigationEnv.features)
 
 
 @dataclass(frozen=True)
@@ -77,12 +92,14 @@ class LTUnit:
     runs: int
     root_seed: int
     compiled: bool | None = None
+    resolution: tuple[int, ...] | None = None   # the robot part's (nx, ny, n_heading)
 
     @property
     def name(self) -> str:
         """The unit's file stem."""
         loop = "" if self.compiled is None else ("-compiled" if self.compiled else "-python")
-        return (f"{self.part}-{self.agent}{loop}-F{self.F}-D{self.D}-r{self.runs}"
+        res = "" if self.resolution is None else "-" + "x".join(map(str, self.resolution))
+        return (f"{self.part}-{self.agent}{loop}-F{self.F}-D{self.D}{res}-r{self.runs}"
                 f"-e{self.experiment:03d}")
 
     def seeds(self) -> tuple[int, np.random.SeedSequence]:
@@ -108,6 +125,8 @@ def run_unit(unit: LTUnit) -> pd.DataFrame:
     ``best_hypothesis`` and ``fallback`` (the type learner's; empty for the others)."""
     from ramrl.experiments.runner import run_episodes
 
+    if unit.part == "robot":
+        return _robot_unit(unit)
     env = _env(unit.F)
     if unit.part == "cost":
         return _cost_unit(unit, env)
@@ -186,13 +205,262 @@ def _cost_unit(unit: LTUnit, env: Any) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+# -- the robot part ----------------------------------------------------------------------
+#: Figure 5's settings (ramrl.studies.figure5): M = 4, gamma = 1, 50 runs, 40 x 40 x 10,
+#: root seed 2007, so that the RAM-Rmax units are Figure 5's own.
+ROBOT_M = 4
+ROBOT_ROOT_SEED = 2007
+ROBOT_RESOLUTION = (40, 40, 10)
+#: ``--quick``'s robot grid: the coarsest the robot accepts (ramrl.studies._robot).
+QUICK_ROBOT_RESOLUTION = (15, 15, 8)
+#: Robot targets (issue 13): the surface (or a set that determines it) settled within
+#: 5 runs in >= 9 of 10 experiments; cumulative reward within 20% of RAM-Rmax's.
+ROBOT_TARGETS = {"settle_runs_max": 5, "settled_min_fraction": 9 / 10,
+                 "cumulative_rel_diff_max": 0.2}
+
+
+def _robot_met_class() -> Any:
+    """MetRAMRmax counting the outcome the robot measured (``info["outcome"]``), as
+    Figure 5's RAM-Rmax does (``outcome_source="info"``): the robot's eta maps motions from
+    the cell *centre* and the true pose is elsewhere in its cell, so the eta match of
+    :meth:`MetRAMRmax._observe` can find no outcome (the agent then raises) or wrong ones.
+    This is that method with only the outcome lookup changed."""
+    from ramrl import _validate as v
+    from ramrl.agents import MetRAMRmax
+    from ramrl.errors import StateError, ValidationError
+
+    class RobotMetRAMRmax(MetRAMRmax):
+        def _observe(self, obs: int, action: int, reward: float, next_obs: int,
+                     terminated: bool, truncated: bool, info: dict | None) -> None:
+            s = v.index("obs", obs, self.n_states, error=ValidationError)
+            a = v.index("action", action, self.n_actions)
+            v.index("next_obs", next_obs, self.n_states, error=ValidationError)
+            r = v.real("reward", reward)
+            if r > self._r_max + 1e-12 * max(1.0, abs(self._r_max)):
+                raise ValidationError(f"reward {r} is above r_max = {self._r_max}")
+            if self._term[s]:
+                raise StateError(f"observe() from terminal state {s}: the episode had ended")
+            if not info or "outcome" not in info:
+                raise ValidationError("this learner counts info['outcome'] (the robot's)")
+            o = v.index("info['outcome']", info["outcome"], self._eta.shape[1],
+                        error=ValidationError)
+            match = np.zeros(self._eta.shape[1], dtype=bool)
+            match[o] = True
+            self.steps_ += 1
+            start = time.perf_counter()
+            eliminated = self._test(s, a, match)
+            H = self.n_hypotheses
+            types = self._kappa_h[:, s]
+            self.counts_[np.arange(H), types, a] += match
+            self.z_[np.arange(H), types, a] += 1.0
+            self.state_counts_[s, a] += match
+            self.state_z_[s, a] += 1.0
+            old_known = self.known_join_.copy()
+            if eliminated:
+                if self.fallback_ and self.fallback_step_ < 0:
+                    self.fallback_step_ = self.steps_
+                self._rebuild()
+                replan, proper = True, False
+            else:
+                self._refresh(a)
+                if self._finest < 0:
+                    touched = self._rep == s
+                else:
+                    f = self._finest
+                    touched = self._kappa_h[f, self._rep] == self._kappa_h[f, s]
+                changed = not np.array_equal(old_known, self.known_join_)
+                replan = changed or bool((old_known[touched, a]
+                                          | self.known_join_[touched, a]).any())
+                proper = not changed
+            if replan:
+                self._replan(proper, time.perf_counter() - start)
+
+    return RobotMetRAMRmax
+
+
+def determining_sets(features: np.ndarray, names: Sequence[str], kappa: np.ndarray,
+                     live: np.ndarray, D: int = 1) -> dict[str, bool]:
+    """For each feature subset S with |S| <= D (named ``a+b``, ``""`` for the empty set):
+    does S determine the true type on the non-terminal states (``live``), i.e. is kappa a
+    function of the features in S there? On the robot, kappa of a live state is its
+    surface, so these are "the surface label or a set that determines it"."""
+    import itertools
+
+    out = {}
+    f, k = np.asarray(features)[live], np.asarray(kappa)[live]
+    for d in range(D + 1):
+        for S in itertools.combinations(range(f.shape[1]), d):
+            key = "+".join(names[i] for i in S)
+            if not S:
+                out[key] = bool(np.unique(k).size <= 1)
+                continue
+            rows = np.column_stack([f[:, list(S)], k])
+            groups = np.unique(f[:, list(S)], axis=0).shape[0]
+            out[key] = bool(np.unique(rows, axis=0).shape[0] == groups)
+    return out
+
+
+def _robot_unit(unit: LTUnit) -> pd.DataFrame:
+    """One robot unit: RAM-Rmax with kappa given is Figure 5's own unit
+    (:func:`ramrl.studies._robot.run_unit`); MetRAMRmax (D = unit.D, the robot's candidate
+    features) runs the same loop on the same seeds and records, after every run, the best
+    hypothesis, the survivors and whether the best one determines the surface."""
+    from ramrl.envs.robot import RobotNavigationEnv
+    from ramrl.studies import _robot
+
+    assert unit.resolution is not None
+    ru = _robot.RobotUnit("ram-rmax", ROBOT_M, tuple(unit.resolution), unit.experiment,
+                          runs=unit.runs, root_seed=unit.root_seed, gamma=1.0)
+    if unit.agent == "ram-rmax":
+        frame = _robot.run_unit(ru)[0]
+        for key in ("survivors", "best_hypothesis", "surviving", "best_determines_surface",
+                    "fallback"):
+            frame[key] = None
+    else:
+        env = RobotNavigationEnv(resolution=ru.resolution, max_steps=ru.max_steps)
+        env_seed, agent_seed = ru.seeds()
+        feats, names = env.features, env.feature_names
+        ram = env.ram
+        live = ~ram.terminal[ram.kappa]
+        det = determining_sets(feats, names, ram.kappa, live, unit.D)
+        cls = _robot_met_class()
+        agent = cls.from_ram(env.ram_structure, feats, names, r_max=env.r_max, M=ROBOT_M,
+                             D=unit.D, gamma=1.0, seed=agent_seed)
+        start = int(env.discretize(np.array(env.room.start)))
+        rows = []
+        for episode in range(unit.runs):
+            t0 = time.perf_counter()
+            plan0 = agent.plan_seconds_
+            obs, info = env.reset(seed=env_seed if episode == 0 else None)
+            agent.begin_episode(obs)
+            ret, steps, explore, done = 0.0, 0, 0, False
+            while not done:
+                action = agent.act(obs)
+                explore += int(not agent.known_join_[agent.kappa_join_[obs], action])
+                nxt, reward, terminated, truncated, info = env.step(action)
+                agent.observe(obs, action, reward, nxt, terminated, truncated, info)
+                ret += reward
+                steps += 1
+                obs, done = nxt, terminated or truncated
+            best = agent.best_hypothesis_
+            best_name = "+".join(agent.hypothesis_names(best)) if best >= 0 else "(fallback)"
+            alive = np.flatnonzero(agent.survivors_)
+            rows.append({
+                "agent": unit.agent, "experiment": unit.experiment, "seed": env_seed,
+                "episode": episode, "return": ret, "steps": steps,
+                "outcome": info["episode_outcome"], "known_pairs": agent.known_pairs_,
+                "pairs": agent.pairs_,
+                "policy_value": _robot._policy_value(env, agent.Q_, start, 1.0),
+                "wall_time": time.perf_counter() - t0,
+                "resolution": _robot._res_name(ru.resolution), "M": ROBOT_M,
+                "explore_steps": explore, "plan_seconds": agent.plan_seconds_ - plan0,
+                "survivors": int(alive.size), "best_hypothesis": best_name,
+                "surviving": "|".join("+".join(agent.hypothesis_names(h)) or "{}"
+                                      for h in alive),
+                "best_determines_surface": bool(det.get(best_name, False)),
+                "fallback": bool(agent.fallback_)})
+        frame = pd.DataFrame(rows)
+    frame["survivors"] = frame["survivors"].astype("Int64")
+    frame["best_determines_surface"] = frame["best_determines_surface"].astype("boolean")
+    frame["fallback"] = frame["fallback"].astype("boolean")
+    for key in ("best_hypothesis", "surviving"):
+        frame[key] = frame[key].astype("string")
+    for key, val in (("part", unit.part), ("F", unit.F), ("D", unit.D)):
+        frame[key] = val
+    return frame
+
+
+def _settled_run(flags: Sequence[bool]) -> int | None:
+    """The first 1-based run after which every run's flag is True (None if the last is
+    False)."""
+    ok = np.asarray(flags, dtype=bool)
+    if not ok.size or not ok[-1]:
+        return None
+    bad = np.flatnonzero(~ok)
+    return int(bad[-1] + 2) if bad.size else 1
+
+
+def summarize_robot(table: pd.DataFrame) -> dict[str, Any]:
+    """The robot part's numbers and its two targets, each marked met or not with why."""
+    out: dict[str, Any] = {}
+    met = table[table.agent == "met-ram-rmax"]
+    ram = table[table.agent == "ram-rmax"]
+    if not len(met):
+        return out
+    per: list[dict[str, Any]] = []
+    for e, g in met.groupby("experiment", sort=True):
+        g = g.sort_values("episode")
+        last = g.iloc[-1]
+        per.append({"experiment": int(e), "chosen": str(last.best_hypothesis),
+                    "chosen_determines_surface": bool(last.best_determines_surface),
+                    "survivors_at_end": ", ".join(str(last.surviving).split("|")),
+                    "settled_run": _settled_run(g.best_determines_surface.tolist()),
+                    "best_per_run": [str(b) for b in g.best_hypothesis]})
+    n = len(per)
+    k = int(ROBOT_TARGETS["settle_runs_max"])
+    within = sum(1 for p in per if p["settled_run"] is not None and p["settled_run"] <= k)
+    need = ROBOT_TARGETS["settled_min_fraction"] * n
+    late = [p["settled_run"] for p in per
+            if not (p["settled_run"] is not None and p["settled_run"] <= k)]
+    runs = int(met.episode.max()) + 1
+    res = str(met.resolution.iloc[0])
+    out["experiments"] = per
+    out["resolution"], out["runs"] = res, runs
+    out["settled_within"] = {
+        "experiments": n, "settled_within_5": within, "target": f">= {need:g} of {n}",
+        "met": bool(within >= need),
+        "why": (f"{within} of {n} experiments have a best hypothesis that determines the "
+                f"surface from run {k} on or earlier"
+                + ("" if within >= need else
+                   f"; the others settle at runs {', '.join(map(_fmt, late))} "
+                   f"(never: the last run's best does not determine it)"))}
+
+    def cum(df: pd.DataFrame) -> pd.Series:
+        return df.groupby("experiment")["return"].sum()
+
+    mc = cum(met)
+    out["cumulative_reward"] = {"met_ram_rmax": {"mean": float(mc.mean()),
+                                                 "min": float(mc.min()),
+                                                 "max": float(mc.max())}}
+    if len(ram):
+        rc = cum(ram)
+        rm, mm = float(rc.mean()), float(mc.mean())
+        rel = (mm - rm) / abs(rm) if rm != 0 else None
+        lim = ROBOT_TARGETS["cumulative_rel_diff_max"]
+        ok = rel is not None and rel >= -lim
+        out["cumulative_reward"].update({
+            "ram_rmax": {"mean": rm, "min": float(rc.min()), "max": float(rc.max())},
+            "relative_difference": rel, "ratio": mm / rm if rm != 0 else None,
+            "target": f"not worse than RAM-Rmax's by more than {lim:.0%} of |RAM-Rmax's|",
+            "met": bool(ok),
+            "why": ("RAM-Rmax's mean cumulative reward is 0" if rel is None else
+                    f"MetRAMRmax {mm:.2f} vs RAM-Rmax {rm:.2f}: {rel:+.1%}"
+                    + ("" if ok else f", beyond -{lim:.0%}"))})
+        out["known_pairs_final"] = {
+            "met_ram_rmax": float(met[met.episode == runs - 1].known_pairs.mean()),
+            "ram_rmax": float(ram[ram.episode == int(ram.episode.max())].known_pairs.mean())}
+        out["sec_per_step"] = {"met_ram_rmax": _sec_per_step(met),
+                               "ram_rmax": _sec_per_step(ram)}
+    return out
+
+
 def learned_types_units(*, experiments: int = 10, runs: int = 500, id_seeds: int = 50,
                         sweep_seeds: int = 5, Fs: Sequence[int] = (2, 4, 8, 16),
                         Ds: Sequence[int] = (1, 2, 3), sweep_runs: int | None = None,
-                        root_seed: int = 2009) -> list[LTUnit]:
+                        root_seed: int = 2009, robot_experiments: int = 10,
+                        robot_runs: int = 50,
+                        robot_resolution: Sequence[int] = ROBOT_RESOLUTION) -> list[LTUnit]:
     """Every unit of the study (see the module docstring)."""
     sweep_runs = runs if sweep_runs is None else sweep_runs
     units = []
+    # The robot part first (its units are the longest): per experiment, MetRAMRmax with
+    # D = 1 on the robot's candidate features, then RAM-Rmax with kappa given (Figure 5's
+    # unit, Figure 5's root seed).
+    res = tuple(int(r) for r in robot_resolution)
+    for e in range(robot_experiments):
+        for agent in ("met-ram-rmax", "ram-rmax"):
+            units.append(LTUnit("robot", agent, e, _ROBOT_F, 1, robot_runs, ROBOT_ROOT_SEED,
+                                None, res))
     for e in range(experiments):
         for agent in ("met-ram-rmax", "ram-rmax", "rmax"):
             units.append(LTUnit("main", agent, e, _NAMED, 1, runs, root_seed))
@@ -468,8 +736,22 @@ def summary_markdown(s: dict[str, Any]) -> str:
                      f"{c['met_ram_rmax'] * 1e3:.3f} ms vs {c['ram_rmax_python'] * 1e3:.3f} ms "
                      f"(ratio {c['ratio']:.1f}; vs RAM-Rmax's compiled loop "
                      f"{_fmt(c['ratio_vs_compiled'])}) | {c['target']} | {_fmt(c['met'])} |")
-    lines.append("| robot: surface chosen within 5 runs, Figure 5 within 20% | not "
-                 "implemented | | **not met** |")
+    rob = s.get("robot") or {}
+    if "settled_within" in rob:
+        c = rob["settled_within"]
+        lines.append(f"| robot ({rob['resolution']}, {rob['runs']} runs): a set determining "
+                     f"the surface chosen within 5 runs | {c['settled_within_5']} of "
+                     f"{c['experiments']} ({c['why']}) | {c['target']} | {_fmt(c['met'])} |")
+    else:
+        lines.append("| robot: surface chosen within 5 runs | not run | >= 9 of 10 | "
+                     "**not met** |")
+    if "met" in rob.get("cumulative_reward", {}):
+        c = rob["cumulative_reward"]
+        lines.append(f"| robot: cumulative reward vs RAM-Rmax (Figure 5) | {c['why']} | "
+                     f"within 20% | {_fmt(c['met'])} |")
+    else:
+        lines.append("| robot: cumulative reward within 20% of RAM-Rmax | not run | | "
+                     "**not met** |")
     lines += ["", "## Main comparison", "",
               "| learner | experiments | runs | elbow median (per experiment) | settles by "
               "run (median) | cumulative reward mean [min, max] | final policy value / V* | "
@@ -483,6 +765,26 @@ def summary_markdown(s: dict[str, Any]) -> str:
                      f"{c['mean']:.1f} [{c['min']:.1f}, {c['max']:.1f}] | "
                      f"{a['final_policy_value_over_v_star']:.3f} | "
                      f"{a['sec_per_step'] * 1e3:.3f} |")
+    if rob.get("experiments"):
+        lines += ["", f"## Robot ({rob['resolution']}, M = {ROBOT_M}, gamma = 1, "
+                  f"{rob['runs']} runs, D = 1)", "",
+                  "| experiment | chosen (best at the last run) | determines the surface | "
+                  "settled at run | survivors at the end |", "|---|---|---|---|---|"]
+        for p in rob["experiments"]:
+            lines.append(f"| {p['experiment']} | {p['chosen'] or '{}'} | "
+                         f"{'yes' if p['chosen_determines_surface'] else 'no'} | "
+                         f"{_fmt(p['settled_run'])} | {p['survivors_at_end']} |")
+        c = rob["cumulative_reward"]
+        m = c["met_ram_rmax"]
+        lines.append(f"\nCumulative reward over {rob['runs']} runs, mean [min, max]: "
+                     f"MetRAMRmax {m['mean']:.2f} [{m['min']:.2f}, {m['max']:.2f}]"
+                     + (f", RAM-Rmax (kappa given) {c['ram_rmax']['mean']:.2f} "
+                        f"[{c['ram_rmax']['min']:.2f}, {c['ram_rmax']['max']:.2f}]"
+                        if "ram_rmax" in c else "") + ".")
+        if "known_pairs_final" in rob:
+            k = rob["known_pairs_final"]
+            lines.append(f"Known pairs after the last run (mean): MetRAMRmax "
+                         f"{k['met_ram_rmax']:.1f}, RAM-Rmax {k['ram_rmax']:.1f}.")
     for part, sweep in s["sweeps"].items():
         if not sweep["rows"]:
             continue
@@ -539,12 +841,16 @@ def reproduce_learned_types(out_dir: str | os.PathLike, *, quick: bool = False,
                             experiments: int | None = None, runs: int | None = None,
                             id_seeds: int | None = None, sweep_seeds: int | None = None,
                             sweep_runs: int | None = None, root_seed: int = 2009, workers: int = 1,
+                            robot_experiments: int | None = None,
+                            robot_runs: int | None = None,
+                            robot_resolution: Sequence[int] | None = None,
                             progress: bool = False) -> dict[str, Any]:
     """Run (or resume) the study and write its tables, figures and summary.
 
     ``quick`` (CI): 2 experiments x 15 runs, no further identification seeds, F = 2 and
-    D = 2 on 1 seed x 15 runs (F = 5, D = 1 is the main part): seconds. Explicit arguments
-    override either preset.
+    D = 2 on 1 seed x 15 runs (F = 5, D = 1 is the main part), the robot part on 1 seed x 3
+    runs at 15 x 15 x 8: seconds. Explicit arguments override either preset
+    (``robot_experiments=0`` skips the robot part).
 
     Returns:
         ``{"summary": dict, "files": [...], "seconds": float}``.
@@ -555,13 +861,18 @@ def reproduce_learned_types(out_dir: str | os.PathLike, *, quick: bool = False,
     t0 = time.perf_counter()
     preset: dict[str, Any] = (
         {"experiments": 2, "runs": 15, "id_seeds": 2, "sweep_seeds": 1, "Fs": (2,),
-         "Ds": (2,)} if quick else
+         "Ds": (2,), "robot_experiments": 1, "robot_runs": 3,
+         "robot_resolution": QUICK_ROBOT_RESOLUTION} if quick else
         {"experiments": 10, "runs": 500, "id_seeds": 50, "sweep_seeds": 5,
-         "Fs": (2, 4, 8, 16), "Ds": (1, 2, 3)})
+         "Fs": (2, 4, 8, 16), "Ds": (1, 2, 3), "robot_experiments": 10, "robot_runs": 50,
+         "robot_resolution": ROBOT_RESOLUTION})
     for key, val in (("experiments", experiments), ("runs", runs), ("id_seeds", id_seeds),
-                     ("sweep_seeds", sweep_seeds), ("sweep_runs", sweep_runs)):
+                     ("sweep_seeds", sweep_seeds), ("sweep_runs", sweep_runs),
+                     ("robot_experiments", robot_experiments), ("robot_runs", robot_runs)):
         if val is not None:
             preset[key] = int(val)
+    if robot_resolution is not None:
+        preset["robot_resolution"] = tuple(int(r) for r in robot_resolution)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     config = {"study": "learned-types", "root_seed": root_seed, **jsonable(preset)}
@@ -571,9 +882,19 @@ def reproduce_learned_types(out_dir: str | os.PathLike, *, quick: bool = False,
                                    f"({cfg_path}); use another --out")
     atomic_write_json(cfg_path, config)
     units = learned_types_units(root_seed=root_seed, **preset)
-    table = _run_units(out, units, workers, progress)
+    robot_units = [u for u in units if u.part == "robot"]
+    table = _run_units(out, [u for u in units if u.part != "robot"], workers, progress)
+    robot = (_run_units(out, robot_units, workers, progress) if robot_units
+             else pd.DataFrame())
     v_star = _v_star()
     summary = summarize(table, v_star)
+    summary["robot"] = summarize_robot(robot) if len(robot) else {}
+    if len(robot):
+        robot_eps = robot.drop(columns=["unit", "part"])
+        buf = __import__("io").BytesIO()
+        robot_eps.to_parquet(buf, index=False)
+        atomic_write_bytes(out / "robot_episodes.parquet", buf.getvalue())
+        atomic_write_bytes(out / "robot_episodes.csv", robot_eps.to_csv(index=False).encode())
     summary["config"] = config
     main = table[table.part == "main"].drop(columns=["unit", "part", "F", "D"])
     buf = __import__("io").BytesIO()
@@ -608,6 +929,12 @@ def reproduce_learned_types(out_dir: str | os.PathLike, *, quick: bool = False,
               help="Seeds per point of the F and D sweeps [default 5; quick 1].")
 @click.option("--sweep-runs", default=None, type=BoundedInt(1, MAX_RUNS),
               help="Runs per seed of the sweeps [default: --runs].")
+@click.option("--robot-experiments", default=None, type=BoundedInt(0, MAX_EXPERIMENTS),
+              help="Seeds of the robot part (0: skip it) [default 10; quick 1].")
+@click.option("--robot-runs", default=None, type=BoundedInt(1, MAX_RUNS),
+              help="Runs per seed of the robot part [default 50; quick 3].")
+@click.option("--robot-resolution", default=None, type=ROBOT_RESOLUTION_TYPE,
+              help="The robot's NXxNYxNH [default 40x40x10; quick 15x15x8].")
 @click.option("--workers", default=1, show_default=True, type=BoundedInt(1, MAX_WORKERS),
               help="Worker processes.")
 @click.option("--seed", "root_seed", default=2009, show_default=True,
@@ -616,8 +943,11 @@ def reproduce_learned_types(out_dir: str | os.PathLike, *, quick: bool = False,
 @click.option("--progress", is_flag=True, help="Print a line per finished unit.")
 def command(out: str, quick: bool, experiments: int | None, runs: int | None,
             id_seeds: int | None, sweep_seeds: int | None, sweep_runs: int | None,
-            workers: int, root_seed: int, progress: bool) -> None:
-    """Learned types (issue 13): MetRAMRmax vs RAM-Rmax (kappa given) vs Rmax, ice maze.
+            robot_experiments: int | None, robot_runs: int | None,
+            robot_resolution: tuple[int, int, int] | None, workers: int, root_seed: int,
+            progress: bool) -> None:
+    """Learned types (issue 13): MetRAMRmax vs RAM-Rmax (kappa given) vs Rmax, ice maze
+    and robot.
 
     The default run (10 x 500 main, 50 identification seeds, F and D sweeps of 5 seeds) is
     hours of CPU on one core (docs/learned-types.md states the measured wall time);
@@ -628,6 +958,8 @@ def command(out: str, quick: bool, experiments: int | None, runs: int | None,
     result = reproduce_learned_types(out, quick=quick, experiments=experiments, runs=runs,
                                      id_seeds=id_seeds, sweep_seeds=sweep_seeds,
                                      sweep_runs=sweep_runs, root_seed=root_seed,
-                                     workers=workers, progress=progress)
+                                     workers=workers, robot_experiments=robot_experiments,
+                                     robot_runs=robot_runs, robot_resolution=robot_resolution,
+                                     progress=progress)
     click.echo(summary_markdown(result["summary"]))
     click.echo(f"Files: {', '.join(result['files'])} ({result['seconds']:.0f} s)")
