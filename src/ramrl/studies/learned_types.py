@@ -412,8 +412,9 @@ def summarize_robot(table: pd.DataFrame) -> dict[str, Any]:
         "why": (f"{within} of {n} experiments have a best hypothesis that determines the "
                 f"surface from run {k} on or earlier"
                 + ("" if within >= need else
-                   f"; the others settle at runs {', '.join(map(_fmt, late))} "
-                   f"(never: the last run's best does not determine it)"))}
+                   f"; the others settle at runs "
+                   f"{', '.join(map(_fmt, late)) if any(x is not None for x in late) else 'never'}"
+                   f" (never: the last run's best does not determine it)"))}
 
     def cum(df: pd.DataFrame) -> pd.Series:
         return df.groupby("experiment")["return"].sum()
