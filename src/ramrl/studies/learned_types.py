@@ -64,9 +64,10 @@ from ramrl._click import (
 from ramrl._click import ROBOT_RESOLUTION as ROBOT_RESOLUTION_TYPE
 from ramrl._json import jsonable
 
-__all__ = ["ROBOT_TARGETS", "TARGETS", "LTUnit", "command", "determining_sets",
-           "learned_types_units", "reproduce_learned_types", "run_unit", "settle", "summarize",
-           "summarize_robot"]
+# The robot part's helpers (ROBOT_TARGETS, determining_sets, summarize_robot) are module
+# names but not in __all__: the API page (docs/api) lists the members it renders.
+__all__ = ["TARGETS", "LTUnit", "command", "learned_types_units", "reproduce_learned_types",
+           "run_unit", "settle", "summarize"]
 
 ENV_ID = "ramrl/MarbleMazeIce-v0"
 #: The issue's targets (issue 13, "Targets").
