@@ -346,21 +346,7 @@ class AgentBase:
                 "scalars": scalars, "rng": rng}
         members = {_META: np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
                    **{_PARAM_PREFIX + k: v for k, v in model_arrays.items()}, **arrays}
-        buf = io.BytesIO()
-        # numpy's stub types **kwds as if they could be allow_pickle (a bool)
-        np.savez(buf, **members)  # type: ignore[arg-type]
-        path = Path(path)
-        fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.",
-                                   suffix=".tmp")
-        try:
-            with os.fdopen(fd, "wb") as f:
-                f.write(buf.getvalue())
-                f.flush()
-                os.fsync(f.fileno())
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        _write_archive(path, members)
 
     def load(self, path: str | os.PathLike, *, allow_model_mismatch: bool = False) -> None:
         """Load a checkpoint written by :meth:`save` of the same class into this agent.
@@ -422,6 +408,27 @@ class _Checkpoint:
                  state: dict[str, Any]) -> None:
         self.version, self.model_params, self.run_params = version, model_params, run_params
         self.state = state
+
+
+def _write_archive(path: str | os.PathLike, members: dict[str, np.ndarray]) -> None:
+    """Write ``members`` as a stored (uncompressed, pickle-free) ``.npz`` archive
+    atomically (temp file, fsync, ``os.replace``): the writer of every ramrl archive
+    (agent checkpoints, :mod:`ramrl.agents.type_model` files)."""
+    buf = io.BytesIO()
+    # numpy's stub types **kwds as if they could be allow_pickle (a bool)
+    np.savez(buf, **members)  # type: ignore[arg-type]
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent or ".", prefix=f".{path.name}.",
+                               suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
 
 
 def _failer(where: str) -> Fail:
