@@ -123,8 +123,9 @@ def test_version_2_layout(tmp_path):
     assert meta["version"] == CHECKPOINT_VERSION == 2
     assert set(meta["model_params"]) | {"kappa", "eta", "reward", "terminal"} == set(
         RAMRmax._model_params)
-    assert set(meta["run_params"]) == set(RAMRmax._run_params) == {"seed", "planner", "tol",
-                                                                    "max_iter", "replan"}
+    assert set(meta["run_params"]) == set(RAMRmax._run_params) == {
+        "seed", "planner", "tol", "max_iter", "replan", "prior", "prior_weight", "type_names",
+        "action_names", "outcome_names"}
     assert meta["scalars"]["episode_open"] is True
     assert all(info.compress_type == zipfile.ZIP_STORED
                for info in zipfile.ZipFile(path).infolist())

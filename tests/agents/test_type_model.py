@@ -153,3 +153,77 @@ def test_bad_files_raise_named_errors(tmp_path) -> None:
     _rewrite(good, tmp_path / "neg.npz", drop=("counts",), extra={"counts": neg})
     with pytest.raises(CheckpointError, match="entry 'counts'"):
         TypeModel.load(tmp_path / "neg.npz")
+
+
+# -- the prior in RAM-Rmax --------------------------------------------------------------------
+SMALL = """\
+slip: 0.1
+step_reward: -0.05
++-+-+-+-+
+|. . . S|
++ +-+ + +
+|.|O . .|
++ + + +-+
+|G . . .|
++-+-+-+-+
+"""
+
+
+def _run(agent: RAMRmax, env, episodes: int, seed: int = 0) -> None:
+    for ep in range(episodes):
+        obs, _ = env.reset(seed=seed + ep)
+        agent.begin_episode(obs)
+        done = False
+        while not done:
+            a = agent.act(obs)
+            nxt, r, term, trunc, info = env.step(a)
+            agent.observe(obs, a, r, nxt, term, trunc, info)
+            obs, done = nxt, term or trunc
+
+
+def test_a_true_prior_gives_the_optimal_policy_from_step_1() -> None:
+    from ramrl.envs.gridworld import GridWorldEnv
+    from ramrl.planning import solve
+
+    layout = load_layout(SMALL)
+    ram = layout.ram
+    # The prior from another world (the marble maze), as the true t x 1000 samples.
+    prior = TypeModel.from_ram(MAZE, 1000.0)
+    agent = RAMRmax.from_ram(ram, r_max=1.0, M=5, prior=prior, seed=0)
+    assert agent.known_pairs_ == agent.pairs_ and agent.all_known_step_ == 0
+    opt = solve(ram, gamma=1.0)
+    assert np.allclose(agent.V_, opt.V, atol=1e-9)
+    _run(agent, GridWorldEnv(layout), 5)
+    assert agent.relearned_.shape == (0, 3)
+
+
+def test_knownness_from_the_prior_is_weight_times_z_at_least_M() -> None:
+    prior = TypeModel.from_ram(MAZE, 4.0)
+    assert RAMRmax.from_ram(MAZE, r_max=1.0, M=5, prior=prior).known_pairs_ == 0
+    agent = RAMRmax.from_ram(MAZE, r_max=1.0, M=5, prior=prior, prior_weight=1.25)
+    assert agent.known_pairs_ == agent.pairs_
+    assert np.allclose(agent.pseudo_.sum(axis=2)[agent._live_pairs], 5.0)
+    assert TypeModel.from_agent(agent, MAZE).z.sum() == 0.0      # pseudo-counts not exported
+
+
+def test_checkpoint_with_a_prior_continues_exactly(tmp_path) -> None:
+    from ramrl.envs.gridworld import GridWorldEnv
+
+    layout = load_layout(SMALL)
+    TypeModel.from_ram(MAZE, 50.0).save(tmp_path / "prior.npz")
+    kw = dict(r_max=1.0, M=5, prior=str(tmp_path / "prior.npz"), seed=1)
+    a = RAMRmax.from_ram(layout.ram, **kw)
+    _run(a, GridWorldEnv(layout), 3)
+    a.save(tmp_path / "ck.npz")
+    b = RAMRmax(**RAMRmax.checkpoint_params(tmp_path / "ck.npz"))
+    b.load(tmp_path / "ck.npz")
+    _run(a, GridWorldEnv(layout), 3, seed=10)
+    _run(b, GridWorldEnv(layout), 3, seed=10)
+    for key in ("counts", "pseudo", "ref", "win", "llr", "Q"):
+        assert np.array_equal(getattr(a, key + "_"), getattr(b, key + "_")), key
+
+
+def test_a_prior_without_names_is_refused() -> None:
+    with pytest.raises(ValidationError, match="no type_names"):
+        RAMRmax(MAZE.kappa, MAZE.eta, MAZE.reward, MAZE.terminal, r_max=1.0,
+                prior=TypeModel.from_ram(MAZE))

@@ -44,6 +44,25 @@ Choices the listing leaves open (all documented parameters):
   2 z_last, z_last its count at the latest solve of any trigger (``z_last_``; UCRL2's
   stopping rule): O(k m log z) solves instead of one per step. A change of knownness always
   solves, with the properness repair. ``replan_now()`` forces a solve.
+* **Starting from a prior** (``prior=``, issue 14; :mod:`ramrl.agents.type_model`): a
+  :class:`~ramrl.agents.type_model.TypeModel` (or the path of its file) learned elsewhere,
+  matched to this agent's types, actions and outcomes *by name* (``type_names``,
+  ``action_names``, ``outcome_names``; :meth:`from_ram` passes the RAM's). Its counts
+  times ``prior_weight`` w become pseudo-counts (``pseudo_``) added to ``counts_`` before
+  line 7, so a covered pair is known from step 1 iff w z_prior >= M, and the first solve
+  happens in the constructor; uncovered pairs (a type the prior never saw) are learned
+  as usual. ``from_agent`` of a model file subtracts ``pseudo_``: only real samples are
+  ever exported.
+* **Change detection** (``detect_changes=``; on by default with a prior, off without):
+  when a pair becomes known (or starts known from the prior) its counts N are frozen as a
+  *reference*, and every later outcome of the pair feeds a sequential likelihood-ratio
+  test (:func:`change_llr_increment`): the KT (Dirichlet 1/2) predictive of the samples
+  since the reference against the Dirichlet predictive of the reference plus those
+  samples. An alarm at log LR >= log(P / change_alpha), P the live pairs, resets the
+  pair (counts, pseudo-counts and reference dropped; ``relearned_`` records
+  ``(step, type, action)``), the sample is counted as the first of the new model, and the
+  change of knownness triggers a full solve. The false-alarm argument (Ville's inequality
+  for the Bayes-mixture null and a union bound over pairs) is in docs/transfer.md.
 * **Rewards** are given (the paper) or, with ``learn_reward=True``, estimated: r(c, a) as the
   mean reward of steps that did not enter a terminal state, and a terminal type's value as
   the mean of (reward - r(c, a)) over the steps that entered it from pairs (c, a) whose
@@ -53,7 +72,9 @@ Choices the listing leaves open (all documented parameters):
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Sequence
 from typing import Any, ClassVar, Literal
 
 import numba
@@ -68,6 +89,7 @@ from ramrl.agents.base import (
     check_range,
     check_scalar_range,
 )
+from ramrl.agents.type_model import TypeModel, as_type_model
 from ramrl.errors import StateError, ValidationError
 from ramrl.planning.incremental import (
     GMRES_MAX,
@@ -80,7 +102,7 @@ from ramrl.planning.kernels import ram_backup, ram_solve_dense, ram_value_iterat
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL, policy_iteration
 from ramrl.ram import RAM
 
-__all__ = ["RAMRmax"]
+__all__ = ["RAMRmax", "change_llr_increment"]
 
 _AMBIGUITY = {"split": 0, "count-all": 1, "raise": 2}
 _PLANNERS = ("policy-iteration", "value-iteration")
@@ -263,6 +285,40 @@ def _replan(kappa, eta_safe, t_hat, known, reward, term, term_value, r_max, gamm
     return (1 if ok else -4), iters
 
 
+def change_llr_increment(ref: np.ndarray, win: np.ndarray, outcome: int) -> float:
+    """One step of the change test of a pair: log q_new(o) - log q_same(o).
+
+    q_new is the Krichevsky-Trofimov (Dirichlet(1/2)) predictive of the samples since the
+    reference, q_same the Dirichlet(1/2) posterior predictive of the reference counts plus
+    those samples (the pair did not change)::
+
+        q_new(o)  = (win[o] + 1/2) / (sum(win) + l/2)
+        q_same(o) = (ref[o] + win[o] + 1/2) / (sum(ref) + sum(win) + l/2)
+
+    Their running sum is the log of a likelihood ratio that, under the null (outcomes
+    drawn from a t(c, a, .) distributed as the posterior given the reference), is a
+    nonnegative martingale of mean 1, so it ever reaches log(1/alpha) with probability at
+    most alpha (Ville's inequality; docs/transfer.md).
+
+    Args:
+        ref: (l,) the reference counts N of the pair.
+        win: (l,) the counts of the samples since the reference (before this one).
+        outcome: the outcome o observed, in [0, l).
+
+    Returns:
+        The increment of the log likelihood ratio.
+    """
+    l = ref.shape[0]
+    wz, rz = float(win.sum()), float(ref.sum())
+    q_new = (win[outcome] + 0.5) / (wz + 0.5 * l)
+    q_same = (ref[outcome] + win[outcome] + 0.5) / (rz + wz + 0.5 * l)
+    return float(np.log(q_new) - np.log(q_same))
+
+
+def _tuple_or_none(names: Sequence[str] | None) -> tuple[str, ...] | None:
+    return None if names is None else tuple(names)
+
+
 # ---------------------------------------------------------------------------------------
 # The agent
 # ---------------------------------------------------------------------------------------
@@ -293,6 +349,14 @@ class RAMRmax(AgentBase):
             model), "on-known" (solve only when a pair becomes known; counts keep growing
             in between) or "doubling" (also when a known pair's count reaches twice its
             count at the latest solve, UCRL2's rule). See the module docstring.
+        prior: a :class:`ramrl.agents.type_model.TypeModel`, the path of its file, or
+            None; see the module docstring (needs the three name arguments).
+        prior_weight: w > 0: the prior's counts times w are the pseudo-counts.
+        type_names, action_names, outcome_names: this agent's names, to match a prior
+            (``from_ram`` passes the RAM's).
+        detect_changes: run the change test; None (default): on iff a prior is given.
+        change_alpha: the change test's false-alarm probability over the whole run, all
+            pairs together (union bound; see docs/transfer.md), in (0, 1).
 
     Attributes (learned state):
         counts_: (k, m, l) outcome counts t_C(c, a, o).
@@ -303,6 +367,10 @@ class RAMRmax(AgentBase):
         z_last_: (k, m) the counts at the latest solve (the "doubling" schedule).
         plan_calls_, plan_certified_: solves, and steps answered by a certificate
             (n > ``EXACT_SMALL_MAX``; see :mod:`ramrl.planning.incremental`).
+        pseudo_, ref_, win_, llr_: (with a prior or the change test) the pseudo-counts
+            (part of ``counts_``), the reference counts and the samples since, and the
+            log likelihood ratio of each pair's change test.
+        relearned_: (r, 3) int, ``(step, type, action)`` of every detected change.
 
     Raises:
         ValidationError / ShapeError: bad arrays or parameters.
@@ -313,8 +381,13 @@ class RAMRmax(AgentBase):
     # ramrl.agents.base.
     _model_params: ClassVar[tuple[str, ...]] = (
         "kappa", "eta", "reward", "terminal", "r_max", "M", "gamma", "outcome_source",
-        "ambiguity", "freeze_at_M", "learn_reward")
-    _run_params: ClassVar[tuple[str, ...]] = ("seed", "planner", "tol", "max_iter", "replan")
+        "ambiguity", "freeze_at_M", "learn_reward", "detect_changes", "change_alpha")
+    # prior and prior_weight only set the initial learned state; a checkpoint carries its
+    # result (pseudo_ and counts_), so they are run parameters (a prior given as a
+    # TypeModel object is saved as None; a path as given).
+    _run_params: ClassVar[tuple[str, ...]] = ("seed", "planner", "tol", "max_iter", "replan",
+                                              "prior", "prior_weight", "type_names",
+                                              "action_names", "outcome_names")
     # A version-1 checkpoint was saved right after a solve of its counts ("every").
     _v1_array_defaults: ClassVar[dict[str, str]] = {"z_last": "z"}
     _v1_scalar_defaults: ClassVar[dict[str, Any]] = {"plan_certified": 0}
@@ -326,9 +399,18 @@ class RAMRmax(AgentBase):
                  freeze_at_M: bool = False, learn_reward: bool = False,
                  planner: Literal["policy-iteration", "value-iteration"] | None = None,
                  tol: float = 1e-10, max_iter: int = 100_000,
-                 replan: Literal["every", "on-known", "doubling"] = "every") -> None:
+                 replan: Literal["every", "on-known", "doubling"] = "every",
+                 prior: TypeModel | str | os.PathLike | None = None,
+                 prior_weight: float = 1.0, type_names: Sequence[str] | None = None,
+                 action_names: Sequence[str] | None = None,
+                 outcome_names: Sequence[str] | None = None,
+                 detect_changes: bool | None = None, change_alpha: float = 0.01) -> None:
         self.kappa, self.eta, self.reward, self.terminal = kappa, eta, reward, terminal
         self.replan = replan
+        self.prior, self.prior_weight = prior, prior_weight
+        self.type_names, self.action_names = type_names, action_names
+        self.outcome_names = outcome_names
+        self.detect_changes, self.change_alpha = detect_changes, change_alpha
         self.r_max, self.M, self.gamma, self.seed = r_max, M, gamma, seed
         self.outcome_source, self.ambiguity = outcome_source, ambiguity
         self.freeze_at_M, self.learn_reward = freeze_at_M, learn_reward
@@ -339,7 +421,11 @@ class RAMRmax(AgentBase):
 
     @classmethod
     def from_ram(cls, ram: RAM, **kwargs: Any) -> RAMRmax:
-        """Build from a RAM's kappa, eta, reward and terminal (its t is not given away)."""
+        """Build from a RAM's kappa, eta, reward and terminal (its t is not given away),
+        and, with a ``prior``, its type, action and outcome names."""
+        if kwargs.get("prior") is not None:
+            for field in ("type_names", "action_names", "outcome_names"):
+                kwargs.setdefault(field, getattr(ram, field))
         return cls(ram.kappa, ram.eta, ram.reward, ram.terminal, **kwargs)
 
     # -- setup -----------------------------------------------------------------------------
@@ -416,11 +502,57 @@ class RAMRmax(AgentBase):
         self._new_slot = False
         if n > EXACT_SMALL_MAX and self._planner_code == 0 and not self.learn_reward:
             self._new_exact()
+        self._setup_transfer(ram)
+
+    def _setup_transfer(self, ram: RAM) -> None:
+        """The prior's pseudo-counts and the change test's state (module docstring)."""
+        prior = as_type_model(self.prior)
+        self._detect = bool(prior is not None if self.detect_changes is None
+                            else self.detect_changes)
+        self._transfer = prior is not None or self._detect
+        if not self._transfer:
+            return
+        w = v.real("prior_weight", self.prior_weight, 0.0, None, low_open=True)
+        alpha = v.real("change_alpha", self.change_alpha, 0.0, 1.0, low_open=True)
+        if alpha >= 1.0:
+            raise ValidationError(f"change_alpha must be in (0, 1), got {alpha!r}")
+        self._threshold = float(np.log(max(self.pairs_, 1) / alpha))
+        k, m, l = self.counts_.shape
+        self.pseudo_ = np.zeros((k, m, l))
+        self.ref_ = np.zeros((k, m, l))
+        self.win_ = np.zeros((k, m, l))
+        self.llr_ = np.zeros((k, m))
+        self.relearned_ = np.zeros((0, 3), dtype=np.int64)
+        if prior is None:
+            return
+        names = RAM(ram.kappa, None, ram.eta, ram.reward, ram.terminal,
+                    _tuple_or_none(self.action_names), _tuple_or_none(self.type_names),
+                    _tuple_or_none(self.outcome_names))
+        counts, covered = prior.align(names)
+        counts[~self._live_pairs] = 0.0
+        # An outcome that eta makes impossible at every state of a type cannot be counted.
+        self.pseudo_[...] = counts * w
+        self.counts_ += self.pseudo_
+        self.z_[...] = self.counts_.sum(axis=2)
+        for c, a in zip(*np.nonzero(self.z_ > 0), strict=True):
+            _refresh_pair(self.counts_, self.z_, self.t_hat_, self.known_, c, a, float(self._M))
+        if self._detect:
+            self.ref_[self.known_] = self.counts_[self.known_]
+        if self.known_.any():
+            self.replan_now()
 
     def _new_exact(self) -> None:
         self._exact = ExactReplanner(self._kappa, self._eta_safe, self.reward_, self._term,
                                      self.term_value_, self._r_max, self._gamma, TIE_TOL,
                                      self.counts_.shape[0])
+
+    def _meta_params(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
+        scalar, arrays, run = super()._meta_params()
+        if "prior" in run:
+            prior = self.prior
+            # A TypeModel object is not a file: saved as None (the state holds its effect).
+            run["prior"] = os.fspath(prior) if isinstance(prior, str | os.PathLike) else None
+        return scalar, arrays, run
 
     # -- diagnostics -----------------------------------------------------------------------
     @property
@@ -459,6 +591,9 @@ class RAMRmax(AgentBase):
         if self.learn_reward:
             self._learn_reward(s, a, s2, r)
         self.steps_ += 1
+        alarm = self._detect and self._change_test(s, a, s2, outcome)
+        c = int(self._kappa[s])
+        was_known = bool(self.known_[c, a])
         start = time.perf_counter()
         if self._exact is not None:
             status, iters = self._step_exact(s, a, s2, outcome)
@@ -473,6 +608,36 @@ class RAMRmax(AgentBase):
         else:
             status, iters = self._step_sparse(s, a, s2, outcome)
         self._after_step(status, iters, time.perf_counter() - start, s, a, s2)
+        if self._detect and not was_known and self.known_[c, a]:
+            self.ref_[c, a] = self.counts_[c, a]           # a new reference: test from here
+            self.win_[c, a] = 0.0
+            self.llr_[c, a] = 0.0
+        if alarm:
+            self.replan_now()          # known -> unknown: a change of knownness, a full solve
+
+    def _change_test(self, s: int, a: int, s2: int, outcome: int) -> bool:
+        """Feed one outcome to the pair's change test; on an alarm reset the pair."""
+        c = int(self._kappa[s])
+        if self.ref_[c, a].sum() <= 0:
+            return False                # no reference yet (the pair is being learned)
+        if outcome < 0:
+            match = np.flatnonzero(self._eta[s] == s2)
+            if match.size != 1:
+                return False            # ambiguous (or impossible: the step raises)
+            outcome = int(match[0])
+        self.llr_[c, a] += change_llr_increment(self.ref_[c, a], self.win_[c, a], outcome)
+        self.win_[c, a, outcome] += 1.0
+        if self.llr_[c, a] < self._threshold:
+            return False
+        for arr in (self.counts_, self.t_hat_, self.pseudo_, self.ref_, self.win_):
+            arr[c, a] = 0.0
+        self.z_[c, a] = 0.0
+        self.z_last_[c, a] = 0.0
+        self.llr_[c, a] = 0.0
+        self.known_[c, a] = False
+        self.relearned_ = np.vstack([self.relearned_,
+                                     np.array([[self.steps_, c, a]], dtype=np.int64)])
+        return True
 
     def _after_step(self, status: int, iters: int, seconds: float, s: int, a: int,
                     s2: int) -> None:
@@ -618,7 +783,16 @@ class RAMRmax(AgentBase):
         if self.learn_reward:
             out.update(reward_sum=self.reward_sum_, reward_n=self.reward_n_,
                        entry_sum=self.entry_sum_, entry_n=self.entry_n_)
+        if self._transfer:
+            out.update(pseudo=self.pseudo_, ref=self.ref_, win=self.win_, llr=self.llr_,
+                       relearned=self.relearned_)
         return out
+
+    def _array_spec(self) -> dict[str, tuple[tuple[int | range, ...], np.dtype]]:
+        spec = super()._array_spec()
+        if self._transfer:
+            spec["relearned"] = ((range(0, 2**62), 3), np.dtype(np.int64))
+        return spec
 
     def _scalar_state(self) -> dict[str, Any]:
         return {"steps": self.steps_, "all_known_step": self.all_known_step_,
@@ -628,6 +802,9 @@ class RAMRmax(AgentBase):
 
     def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
         for key, arr in arrays.items():
+            if key == "relearned":
+                self.relearned_ = np.array(arr, dtype=np.int64)
+                continue
             getattr(self, f"{key}_")[...] = arr
         self.steps_ = int(scalars["steps"])
         self.all_known_step_ = int(scalars["all_known_step"])
@@ -673,10 +850,15 @@ class RAMRmax(AgentBase):
         steps = scalars["steps"]
         check_scalar_range(fail, "steps", steps, 0)
         per_step = counts.shape[2] if ambiguity == "count-all" else 1
-        if z.sum() > steps * per_step + 1e-6:
-            fail("steps", f"= {steps}, fewer than the {z.sum():g} samples counted in z")
+        real = z.sum() - (arrays["pseudo"].sum() if "pseudo" in arrays else 0.0)
+        if real > steps * per_step + 1e-6:
+            fail("steps", f"= {steps}, fewer than the {real:g} samples counted in z "
+                          f"(pseudo-counts of a prior excluded)")
         check_scalar_range(fail, "all_known_step", scalars["all_known_step"], -1, steps)
-        check_scalar_range(fail, "plan_calls", scalars["plan_calls"], 0, steps)
+        # + 1: a prior's first solve happens in the constructor, before any step; each
+        # detected change adds one more.
+        extra = 1 + len(arrays["relearned"]) if "pseudo" in arrays else 0
+        check_scalar_range(fail, "plan_calls", scalars["plan_calls"], 0, steps + extra)
         check_scalar_range(fail, "plan_iterations", scalars["plan_iterations"], 0)
         check_scalar_range(fail, "plan_seconds", scalars["plan_seconds"], 0.0)
         # z_last: the counts at the latest solve, so 0 <= z_last <= z (counts only grow).
@@ -686,3 +868,14 @@ class RAMRmax(AgentBase):
             fail("z_last", f"[{c}, {a}] = {arrays['z_last'][c, a]:g} is above z[{c}, {a}] = "
                            f"{z[c, a]:g} (the counts at a solve cannot exceed today's)")
         check_scalar_range(fail, "plan_certified", scalars["plan_certified"], 0, steps)
+        if "pseudo" in arrays:
+            for key in ("pseudo", "ref", "win"):
+                check_counts(fail, key, arrays[key], integer=False)
+            if (arrays["pseudo"] > counts + 1e-9).any():
+                fail("pseudo", "exceeds counts (the pseudo-counts are part of counts)")
+            check_no_plus_inf(fail, "llr", arrays["llr"], finite=True)
+            rel = arrays["relearned"]
+            if rel.size and ((rel[:, 0] < 0).any() or (rel[:, 0] > steps).any()
+                             or (rel[:, 1] < 0).any() or (rel[:, 1] >= counts.shape[0]).any()
+                             or (rel[:, 2] < 0).any() or (rel[:, 2] >= counts.shape[1]).any()):
+                fail("relearned", "holds a (step, type, action) out of range")

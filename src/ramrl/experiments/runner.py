@@ -384,7 +384,7 @@ def _can_compile(env: gym.Env, agent: Any) -> bool:
     base = env.unwrapped
     if compiled_model(base) is None or not isinstance(agent, RAMRmax | QLearning):
         return False
-    if isinstance(agent, RAMRmax) and (agent.learn_reward or (
+    if isinstance(agent, RAMRmax) and (agent.learn_reward or agent._detect or (
             agent.n_states > DENSE_MAX and agent._exact is None)):
         return False
     return True
