@@ -201,6 +201,9 @@ COMMANDS: dict[tuple[str, ...], Spec] = {
         ("ramrl.studies.figure5", "reproduce_figure5", _robot_result)]),
     ("reproduce", "robot-resolution"): Spec(lambda t: ["--out", str(t / "out")], [
         ("ramrl.studies.robot_resolution", "reproduce_robot_resolution", _robot_result)]),
+    ("reproduce", "transfer"): Spec(lambda t: ["--out", str(t / "out")], [
+        ("ramrl.studies.transfer", "reproduce_transfer", _learned_types_result),
+        ("ramrl.studies.transfer", "summary_markdown", lambda summary: "")]),
     ("reproduce", "learned-types"): Spec(lambda t: ["--out", str(t / "out")], [
         ("ramrl.studies.learned_types", "reproduce_learned_types", _learned_types_result),
         ("ramrl.studies.learned_types", "summary_markdown", lambda summary: "")]),
