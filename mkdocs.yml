@@ -77,6 +77,7 @@ nav:
       - Learning problems and bounds: learning-problems.md
       - The robot: robot.md
       - Learned types: learned-types.md
+      - Transfer and change detection: transfer.md
       - Experiments: experiments.md
       - Reliability: reliability.md
       - Grid-world layouts: layouts.md
@@ -94,6 +95,7 @@ nav:
       - Planning (layer 2):
           - ramrl.planning: api/ramrl.planning.md
           - ramrl.planning.evaluation: api/ramrl.planning.evaluation.md
+          - ramrl.planning.incremental: api/ramrl.planning.incremental.md
           - ramrl.planning.kernels: api/ramrl.planning.kernels.md
           - ramrl.planning.solvers: api/ramrl.planning.solvers.md
       - Environments (layer 3):
@@ -109,9 +111,11 @@ nav:
           - ramrl.agents: api/ramrl.agents.md
           - ramrl.agents.base: api/ramrl.agents.base.md
           - ramrl.agents.explorer: api/ramrl.agents.explorer.md
+          - ramrl.agents.met_ram_rmax: api/ramrl.agents.met_ram_rmax.md
           - ramrl.agents.q_learning: api/ramrl.agents.q_learning.md
           - ramrl.agents.ram_rmax: api/ramrl.agents.ram_rmax.md
           - ramrl.agents.rmax: api/ramrl.agents.rmax.md
+          - ramrl.agents.type_model: api/ramrl.agents.type_model.md
           - ramrl.analysis: api/ramrl.analysis.md
           - ramrl.analysis.maze_plot: api/ramrl.analysis.maze_plot.md
           - ramrl.analysis.plots: api/ramrl.analysis.plots.md
@@ -132,8 +136,10 @@ nav:
           - ramrl.studies: api/ramrl.studies.md
           - ramrl.studies.figure4: api/ramrl.studies.figure4.md
           - ramrl.studies.figure5: api/ramrl.studies.figure5.md
+          - ramrl.studies.learned_types: api/ramrl.studies.learned_types.md
           - ramrl.studies.lower_bounds: api/ramrl.studies.lower_bounds.md
           - ramrl.studies.robot_resolution: api/ramrl.studies.robot_resolution.md
+          - ramrl.studies.transfer: api/ramrl.studies.transfer.md
       - Command line (layer 7):
           - ramrl.cli: api/ramrl.cli.md
           - ramrl.cli.bounds: api/ramrl.cli.bounds.md

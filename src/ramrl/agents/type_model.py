@@ -49,7 +49,6 @@ from ramrl.agents.base import (
 from ramrl.errors import CheckpointError, ValidationError
 
 if TYPE_CHECKING:
-    from ramrl.agents.ram_rmax import RAMRmax
     from ramrl.ram import RAM
 
 __all__ = ["TYPE_MODEL_VERSION", "TypeModel"]
@@ -132,7 +131,7 @@ class TypeModel:
 
     # -- construction ----------------------------------------------------------------------
     @classmethod
-    def from_agent(cls, agent: RAMRmax, ram: RAM, *, source: str = "") -> TypeModel:
+    def from_agent(cls, agent: Any, ram: RAM, *, source: str = "") -> TypeModel:
         """The model a RAM-Rmax agent learned, named by ``ram``'s names.
 
         Only the agent's *real* samples are kept: pseudo-counts of a prior it started from

@@ -15,6 +15,7 @@ lower-bounds        "Learning Problems and Analysis": the combination-lock bound
 figure5             Figures 1 and 5: the robot, RAM-Rmax vs Rmax
 robot-resolution    the robot at finer discretizations
 learned-types       the paper's future work: MetRAMRmax learns the types (issue 13)
+transfer            relocating a learned t to new layouts; detecting changed types (issue 14)
 ==================  ======================================================================
 """
 

@@ -195,7 +195,7 @@ def summarize(table: pd.DataFrame, infos: list[dict], prior: Any,
                 "elbow_max": max((e for e in elbows if e is not None), default=None),
                 "never": sum(e is None for e in elbows),
                 "value_after_run_1_over_v_star_min": min(first),
-                "value_after_run_1_over_v_star_mean": float(np.mean(first)),
+                "value_after_run_1_over_v_star_median": float(np.median(first)),
                 "cumulative_reward_mean": float(np.mean(cum)),
                 "steps_run_1_mean": float(np.mean(steps1))}
         unk = [i["prior_unknown_at_step_1"] for i in infos if i["part"] == part]
@@ -240,7 +240,7 @@ def summary_markdown(s: dict[str, Any]) -> str:
              f"{', '.join(s.get('seen_patterns', []))}.", "",
              f"Anchor: {TARGETS['anchor']}.", "",
              "| part | learner | seeds | unknown pairs at step 1 (max) | value after run 1 / "
-             "V* (min, mean) | elbow median (max) | steps of run 1 (mean) | cumulative reward "
+             "V* (min, median) | elbow median (max) | steps of run 1 (mean) | cumulative reward "
              "(mean) |",
              "|---|---|---|---|---|---|---|---|"]
     for part in ("seen", "unseen"):
@@ -254,7 +254,7 @@ def summary_markdown(s: dict[str, Any]) -> str:
             unk = p["prior_unknown_pairs_at_step_1"]["max"] if variant == "prior" else "all"
             lines.append(f"| {part} | {variant} | {a['seeds']} | {unk} | "
                          f"{_fmt(a['value_after_run_1_over_v_star_min'])}, "
-                         f"{_fmt(a['value_after_run_1_over_v_star_mean'])} | "
+                         f"{_fmt(a['value_after_run_1_over_v_star_median'])} | "
                          f"{_fmt(a['elbow_median'])} ({_fmt(a['elbow_max'])}) | "
                          f"{_fmt(a['steps_run_1_mean'])} | "
                          f"{_fmt(a['cumulative_reward_mean'])} |")
@@ -286,6 +286,14 @@ def summary_markdown(s: dict[str, Any]) -> str:
     lines += ["", "The robot part (k surfaces) is not implemented yet.", ""]
     if "seconds_this_call" in s:
         lines.append(f"Wall time of this call: {s['seconds_this_call']:.0f} s.")
+    ch = s.get("parts", {}).get("changed")
+    if ch:
+        f = [x for x in ch["first_detection_samples"] if x is not None]
+        if f:
+            lines.append(f"Changed slip: first detection after a median of "
+                         f"{float(np.median(f)):g} samples of the alarming pair (max "
+                         f"{max(f)}); {ch['detections_per_seed_mean']:.1f} pairs re-learned "
+                         f"per seed on average.")
     return "\n".join(lines) + "\n"
 
 
