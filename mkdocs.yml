@@ -77,6 +77,7 @@ nav:
       - Learning problems and bounds: learning-problems.md
       - The robot: robot.md
       - Learned types: learned-types.md
+      - Transfer and change detection: transfer.md
       - Experiments: experiments.md
       - Reliability: reliability.md
       - Grid-world layouts: layouts.md
@@ -115,6 +116,7 @@ nav:
           - ramrl.agents.q_learning: api/ramrl.agents.q_learning.md
           - ramrl.agents.ram_rmax: api/ramrl.agents.ram_rmax.md
           - ramrl.agents.rmax: api/ramrl.agents.rmax.md
+          - ramrl.agents.type_model: api/ramrl.agents.type_model.md
           - ramrl.analysis: api/ramrl.analysis.md
           - ramrl.analysis.maze_plot: api/ramrl.analysis.maze_plot.md
           - ramrl.analysis.plots: api/ramrl.analysis.plots.md
@@ -139,6 +141,7 @@ nav:
           - ramrl.studies.learned_types: api/ramrl.studies.learned_types.md
           - ramrl.studies.lower_bounds: api/ramrl.studies.lower_bounds.md
           - ramrl.studies.robot_resolution: api/ramrl.studies.robot_resolution.md
+          - ramrl.studies.transfer: api/ramrl.studies.transfer.md
       - Command line (layer 7):
           - ramrl.cli: api/ramrl.cli.md
           - ramrl.cli.bounds: api/ramrl.cli.bounds.md
