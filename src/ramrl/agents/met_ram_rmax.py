@@ -561,6 +561,17 @@ class MetRAMRmax(AgentBase):
         s = v.index("obs", obs, self.n_states, error=ValidationError)
         return int(greedy_action(self.Q_, s, self.rng_, TIE_TOL))
 
+    def _matching_outcomes(self, s: int, a: int, s2: int, info: dict | None) -> np.ndarray:
+        """(l,) bool: the outcomes o with eta(s, o) = s' (footnote 2: observable outcomes);
+        a sample is split evenly among them. A subclass may read them elsewhere (the robot
+        study counts the outcome the robot measured)."""
+        match = self._eta[s] == s2
+        if not match.any():
+            raise ValidationError(f"transition {s} -> {s2} under action {a} matches no outcome "
+                                  f"of eta[{s}] = {self._eta[s].tolist()}: the given eta is "
+                                  f"wrong for this environment")
+        return match
+
     def _observe(self, obs: int, action: int, reward: float, next_obs: int,
                  terminated: bool, truncated: bool, info: dict | None) -> None:
         s = v.index("obs", obs, self.n_states, error=ValidationError)
@@ -572,12 +583,8 @@ class MetRAMRmax(AgentBase):
                                   f"optimism needs r_max to bound every reward")
         if self._term[s]:
             raise StateError(f"observe() from terminal state {s}: the episode had ended")
-        match = self._eta[s] == s2
+        match = self._matching_outcomes(s, a, s2, info)
         j = int(match.sum())
-        if j == 0:
-            raise ValidationError(f"transition {s} -> {s2} under action {a} matches no outcome "
-                                  f"of eta[{s}] = {self._eta[s].tolist()}: the given eta is "
-                                  f"wrong for this environment")
         self.steps_ += 1
         start = time.perf_counter()
         eliminated = self._test(s, a, match)

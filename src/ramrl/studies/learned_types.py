@@ -224,59 +224,25 @@ def _robot_met_class() -> Any:
     """MetRAMRmax counting the outcome the robot measured (``info["outcome"]``), as
     Figure 5's RAM-Rmax does (``outcome_source="info"``): the robot's eta maps motions from
     the cell *centre* and the true pose is elsewhere in its cell, so the eta match of
-    :meth:`MetRAMRmax._observe` can find no outcome (the agent then raises) or wrong ones.
-    This is that method with only the outcome lookup changed."""
+    :meth:`MetRAMRmax._matching_outcomes` can find no outcome (the agent then raises) or
+    wrong ones. Only that lookup is changed."""
     from ramrl import _validate as v
     from ramrl.agents import MetRAMRmax
-    from ramrl.errors import StateError, ValidationError
+    from ramrl.errors import ValidationError
 
     class RobotMetRAMRmax(MetRAMRmax):
-        def _observe(self, obs: int, action: int, reward: float, next_obs: int,
-                     terminated: bool, truncated: bool, info: dict | None) -> None:
-            s = v.index("obs", obs, self.n_states, error=ValidationError)
-            a = v.index("action", action, self.n_actions)
-            v.index("next_obs", next_obs, self.n_states, error=ValidationError)
-            r = v.real("reward", reward)
-            if r > self._r_max + 1e-12 * max(1.0, abs(self._r_max)):
-                raise ValidationError(f"reward {r} is above r_max = {self._r_max}")
-            if self._term[s]:
-                raise StateError(f"observe() from terminal state {s}: the episode had ended")
+        def _matching_outcomes(self, s: int, a: int, s2: int,
+                               info: dict | None) -> np.ndarray:
             if not info or "outcome" not in info:
                 raise ValidationError("this learner counts info['outcome'] (the robot's)")
             o = v.index("info['outcome']", info["outcome"], self._eta.shape[1],
                         error=ValidationError)
             match = np.zeros(self._eta.shape[1], dtype=bool)
             match[o] = True
-            self.steps_ += 1
-            start = time.perf_counter()
-            eliminated = self._test(s, a, match)
-            H = self.n_hypotheses
-            types = self._kappa_h[:, s]
-            self.counts_[np.arange(H), types, a] += match
-            self.z_[np.arange(H), types, a] += 1.0
-            self.state_counts_[s, a] += match
-            self.state_z_[s, a] += 1.0
-            old_known = self.known_join_.copy()
-            if eliminated:
-                if self.fallback_ and self.fallback_step_ < 0:
-                    self.fallback_step_ = self.steps_
-                self._rebuild()
-                replan, proper = True, False
-            else:
-                self._refresh(a)
-                if self._finest < 0:
-                    touched = self._rep == s
-                else:
-                    f = self._finest
-                    touched = self._kappa_h[f, self._rep] == self._kappa_h[f, s]
-                changed = not np.array_equal(old_known, self.known_join_)
-                replan = changed or bool((old_known[touched, a]
-                                          | self.known_join_[touched, a]).any())
-                proper = not changed
-            if replan:
-                self._replan(proper, time.perf_counter() - start)
+            return match
 
     return RobotMetRAMRmax
+
 
 
 def determining_sets(features: np.ndarray, names: Sequence[str], kappa: np.ndarray,
