@@ -608,15 +608,24 @@ def _parse_json(fail: Fail, raw: np.ndarray) -> Any:
         fail(_META, f"is not valid JSON ({exc})")
 
 
-def _check_meta_head(where: str, meta: Any, cls: type[AgentBase]) -> int:
-    if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
-        raise CheckpointError(f"{where}: not a ramrl agent checkpoint (entry '__meta__' has no "
-                              f"format {_FORMAT!r})")
+def _check_format(where: str, meta: Any, fmt: str, newest: int, what: str,
+                  kind: str) -> int:
+    """The version of a ramrl archive whose ``__meta__`` says ``format`` = ``fmt`` (a ramrl
+    ``what``, e.g. "agent checkpoint"), versions 1..``newest`` (of the ``kind`` format)."""
+    if not isinstance(meta, dict) or meta.get("format") != fmt:
+        raise CheckpointError(f"{where}: not a ramrl {what} (entry '__meta__' has no "
+                              f"format {fmt!r})")
     version = meta.get("version")
     if isinstance(version, bool) or not isinstance(version, int) or not (
-            1 <= version <= CHECKPOINT_VERSION):
-        raise CheckpointError(f"{where}: entry '__meta__.version': checkpoint format version "
-                              f"{version!r}; this ramrl reads versions 1..{CHECKPOINT_VERSION}")
+            1 <= version <= newest):
+        raise CheckpointError(f"{where}: entry '__meta__.version': {kind} format version "
+                              f"{version!r}; this ramrl reads versions 1..{newest}")
+    return version
+
+
+def _check_meta_head(where: str, meta: Any, cls: type[AgentBase]) -> int:
+    version = _check_format(where, meta, _FORMAT, CHECKPOINT_VERSION, "agent checkpoint",
+                            "checkpoint")
     if meta.get("agent") != cls.__name__:
         raise CheckpointError(f"{where}: entry '__meta__.agent': a checkpoint of "
                               f"{meta.get('agent')!r}, cannot load into {cls.__name__}")

@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from ramrl.agents.base import (
+    _check_format,
     _failer,
     _headers,
     _parse_json,
@@ -268,15 +269,8 @@ class TypeModel:
                 fail(_META, f"must be a 1-d uint8 array (JSON bytes) of at most "
                             f"{_META_MAX_BYTES} bytes, got {dtype} {shape}")
             meta = _parse_json(fail, _read_member(zf, info, fail))
-            if not isinstance(meta, dict) or meta.get("format") != _FORMAT:
-                raise CheckpointError(f"{path}: not a ramrl type model (entry '__meta__' has "
-                                      f"no format {_FORMAT!r})")
-            version = meta.get("version")
-            if isinstance(version, bool) or not isinstance(version, int) or not (
-                    1 <= version <= TYPE_MODEL_VERSION):
-                raise CheckpointError(f"{path}: entry '__meta__.version': type model format "
-                                      f"version {version!r}; this ramrl reads versions "
-                                      f"1..{TYPE_MODEL_VERSION}")
+            _check_format(str(path), meta, _FORMAT, TYPE_MODEL_VERSION, "type model",
+                          "type model")
             wanted = {"format", "version", "type_names", "action_names", "outcome_names",
                       "source"}
             for key in sorted(set(meta) - wanted):
