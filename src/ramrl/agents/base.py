@@ -63,6 +63,11 @@ with these members:
   ``rng`` the bit generator state.
 * ``params.<name>``: each array-valued model parameter (kappa, eta, reward, terminal, ...).
 * one member per learned array of ``state_dict()`` (``counts``, ``z``, ``Q``, ...).
+* ``run.<name>``: arrays of a run parameter that JSON cannot hold, read by the class's
+  ``_decode_run`` (RAM-Rmax's prior: ``run.prior.counts``, its type model's counts, with
+  the model's names and content sha256 in ``run_params.prior``; see
+  :mod:`ramrl.agents.ram_rmax`). Agents without such a parameter write none, and a
+  member a class does not expect is refused as an unknown entry.
 
 Version 1 (the format before this one) had no ``params.*`` members, one JSON ``params`` dict with
 arrays as lists, the RNG state inside ``scalars`` and no episode state; it still loads, with
@@ -100,6 +105,8 @@ CHECKPOINT_VERSION = 2
 _FORMAT = "ramrl-agent"
 _META = "__meta__"
 _PARAM_PREFIX = "params."
+#: Members holding the arrays of a run parameter (RAM-Rmax's embedded prior, issue 14).
+_RUN_PREFIX = "run."
 #: The JSON metadata may be at most this large, plus 64 bytes per element of the agent's
 #: array parameters (version 1 stored them as JSON lists).
 _META_BASE_BYTES = 1 << 20
@@ -334,6 +341,25 @@ class AgentBase:
         run = {name: _jsonable(params[name]) for name in self._run_params}
         return scalar, arrays, run
 
+    def _run_arrays(self) -> dict[str, np.ndarray]:
+        """Arrays of run parameters, saved as ``run.<name>`` members (none by default)."""
+        return {}
+
+    @classmethod
+    def _decode_run(cls, run: dict[str, Any], arrays: dict[str, np.ndarray], where: str,
+                    fail: Fail) -> dict[str, Any]:
+        """The run parameters of a checkpoint from their JSON and their ``run.*`` arrays
+        (by default there are none: any such member is an unknown entry)."""
+        for name in arrays:
+            fail(_RUN_PREFIX + name, f"unknown entry (a {cls.__name__} checkpoint has no "
+                                     f"run-parameter arrays)")
+        return run
+
+    def _run_mismatches(self, run: dict[str, Any]) -> list[str]:
+        """Run parameters of a checkpoint that must equal this agent's for its state to
+        mean the same (none by default: run parameters may differ)."""
+        return []
+
     def save(self, path: str | os.PathLike) -> None:
         """Write a checkpoint (format version 2) atomically (temp file, fsync, ``os.replace``)."""
         state = self.state_dict()
@@ -345,7 +371,8 @@ class AgentBase:
                 "agent": type(self).__name__, "model_params": model, "run_params": run,
                 "scalars": scalars, "rng": rng}
         members = {_META: np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
-                   **{_PARAM_PREFIX + k: v for k, v in model_arrays.items()}, **arrays}
+                   **{_PARAM_PREFIX + k: v for k, v in model_arrays.items()},
+                   **{_RUN_PREFIX + k: v for k, v in self._run_arrays().items()}, **arrays}
         _write_archive(path, members)
 
     def load(self, path: str | os.PathLike, *, allow_model_mismatch: bool = False) -> None:
@@ -370,6 +397,7 @@ class AgentBase:
             if not _same_param(ours, theirs):
                 mismatches.append(f"entry {_PARAM_PREFIX + name!r}: this agent has "
                                   f"{_show(ours)}, the checkpoint {_show(theirs)}")
+        mismatches += self._run_mismatches(ckpt.run_params)
         if mismatches and not allow_model_mismatch:
             raise CheckpointError(f"{path}: made with other model parameters than this "
                                   f"{type(self).__name__}'s: " + "; ".join(mismatches)
@@ -484,10 +512,15 @@ def _read_archive(path: str | os.PathLike, agent: AgentBase | None,
         # Which members are expected, and with which shapes.
         param_members = {k[len(_PARAM_PREFIX):]: k for k in headers
                          if k.startswith(_PARAM_PREFIX)}
-        if version == 1 and param_members:
-            fail(next(iter(param_members.values())), "unknown entry in a version-1 checkpoint")
+        run_members = [k for k in headers if k.startswith(_RUN_PREFIX)]
+        if version == 1 and (param_members or run_members):
+            fail(next(iter([*param_members.values(), *run_members])),
+                 "unknown entry in a version-1 checkpoint")
+        run = cls._decode_run(dict(run), {k[len(_RUN_PREFIX):]: _read_member(
+            zf, headers[k][0], fail) for k in run_members}, str(path), fail)
         spec = agent._array_spec() if agent is not None else None
-        state_members = [k for k in headers if k != _META and not k.startswith(_PARAM_PREFIX)]
+        state_members = [k for k in headers if k != _META and not k.startswith(_PARAM_PREFIX)
+                         and not k.startswith(_RUN_PREFIX)]
         if spec is not None:
             for k in state_members:
                 if k not in spec:
@@ -609,16 +642,18 @@ def _parse_json(fail: Fail, raw: np.ndarray) -> Any:
 
 
 def _check_format(where: str, meta: Any, fmt: str, newest: int, what: str,
-                  kind: str) -> int:
+                  kind: str, entry: str = _META) -> int:
     """The version of a ramrl archive whose ``__meta__`` says ``format`` = ``fmt`` (a ramrl
-    ``what``, e.g. "agent checkpoint"), versions 1..``newest`` (of the ``kind`` format)."""
+    ``what``, e.g. "agent checkpoint"), versions 1..``newest`` (of the ``kind`` format).
+    ``entry`` names the document in messages (a type model embedded in a checkpoint is
+    ``__meta__.run_params.prior``)."""
     if not isinstance(meta, dict) or meta.get("format") != fmt:
-        raise CheckpointError(f"{where}: not a ramrl {what} (entry '__meta__' has no "
+        raise CheckpointError(f"{where}: not a ramrl {what} (entry {entry!r} has no "
                               f"format {fmt!r})")
     version = meta.get("version")
     if isinstance(version, bool) or not isinstance(version, int) or not (
             1 <= version <= newest):
-        raise CheckpointError(f"{where}: entry '__meta__.version': {kind} format version "
+        raise CheckpointError(f"{where}: entry '{entry}.version': {kind} format version "
                               f"{version!r}; this ramrl reads versions 1..{newest}")
     return version
 

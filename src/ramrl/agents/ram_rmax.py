@@ -52,7 +52,10 @@ Choices the listing leaves open (all documented parameters):
   line 7, so a covered pair is known from step 1 iff w z_prior >= M, and the first solve
   happens in the constructor; uncovered pairs (a type the prior never saw) are learned
   as usual. ``from_agent`` of a model file subtracts ``pseudo_``: only real samples are
-  ever exported.
+  ever exported. A checkpoint embeds the prior actually used (``prior_model_``: its names,
+  counts and content sha256, whether it was given as a path or an object), so
+  ``checkpoint_params`` rebuilds the agent without the file and ``load`` refuses a
+  checkpoint whose prior differs (by content) from the agent's.
 * **Change detection** (``detect_changes=``; on by default with a prior, off without):
   when a pair becomes known (or starts known from the prior) its counts N are frozen as a
   *reference*, and every later outcome of the pair feeds a sequential likelihood-ratio
@@ -83,6 +86,7 @@ import numpy as np
 from ramrl import _validate as v
 from ramrl.agents.base import (
     AgentBase,
+    Fail,
     check_close,
     check_counts,
     check_no_plus_inf,
@@ -371,6 +375,8 @@ class RAMRmax(AgentBase):
             (part of ``counts_``), the reference counts and the samples since, and the
             log likelihood ratio of each pair's change test.
         relearned_: (r, 3) int, ``(step, type, action)`` of every detected change.
+        prior_model_: the :class:`~ramrl.agents.type_model.TypeModel` the pseudo-counts
+            came from (read once from a path), or None.
 
     Raises:
         ValidationError / ShapeError: bad arrays or parameters.
@@ -383,8 +389,11 @@ class RAMRmax(AgentBase):
         "kappa", "eta", "reward", "terminal", "r_max", "M", "gamma", "outcome_source",
         "ambiguity", "freeze_at_M", "learn_reward", "detect_changes", "change_alpha")
     # prior and prior_weight only set the initial learned state; a checkpoint carries its
-    # result (pseudo_ and counts_), so they are run parameters (a prior given as a
-    # TypeModel object is saved as None; a path as given).
+    # result (pseudo_ and counts_), so they are run parameters. The prior itself is saved
+    # too, whether given as a path or as an object: its names and content sha256 in
+    # run_params.prior and its counts as the member run.prior.counts (_run_arrays), so that
+    # checkpoint_params rebuilds the same agent without the file, and load refuses a
+    # checkpoint whose prior differs from the agent's (_run_mismatches).
     _run_params: ClassVar[tuple[str, ...]] = ("seed", "planner", "tol", "max_iter", "replan",
                                               "prior", "prior_weight", "type_names",
                                               "action_names", "outcome_names")
@@ -507,6 +516,9 @@ class RAMRmax(AgentBase):
     def _setup_transfer(self, ram: RAM) -> None:
         """The prior's pseudo-counts and the change test's state (module docstring)."""
         prior = as_type_model(self.prior)
+        # The model the pseudo-counts came from (a path is read once, here: what a
+        # checkpoint embeds is this, not what the file holds later).
+        self.prior_model_ = prior
         self._detect = bool(prior is not None if self.detect_changes is None
                             else self.detect_changes)
         self._transfer = prior is not None or self._detect
@@ -549,10 +561,73 @@ class RAMRmax(AgentBase):
     def _meta_params(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
         scalar, arrays, run = super()._meta_params()
         if "prior" in run:
-            prior = self.prior
-            # A TypeModel object is not a file: saved as None (the state holds its effect).
-            run["prior"] = os.fspath(prior) if isinstance(prior, str | os.PathLike) else None
+            run["prior"] = self._prior_record()
         return scalar, arrays, run
+
+    def _prior_record(self) -> dict[str, Any] | None:
+        """``run_params.prior`` of a checkpoint: the type model's ``__meta__`` (format,
+        version, names, source), the path it was read from (None for an object) and the
+        sha256 of its content (:meth:`TypeModel.fingerprint`); None without a prior."""
+        model = self.prior_model_
+        if model is None:
+            return None
+        path = os.fspath(self.prior) if isinstance(self.prior, str | os.PathLike) else None
+        return {**model._meta(), "path": path, "sha256": model.fingerprint()}
+
+    def _run_arrays(self) -> dict[str, np.ndarray]:
+        if "prior" not in self._run_params or self.prior_model_ is None:
+            return {}
+        return {"prior.counts": np.asarray(self.prior_model_.counts)}
+
+    @classmethod
+    def _decode_run(cls, run: dict[str, Any], arrays: dict[str, np.ndarray], where: str,
+                    fail: Fail) -> dict[str, Any]:
+        """``run_params.prior`` back to a :class:`TypeModel` (checked like a model file, and
+        against its recorded sha256). A checkpoint written before priors were embedded
+        holds a path or None there: kept as it is."""
+        if "prior" not in cls._run_params:
+            return super()._decode_run(run, arrays, where, fail)
+        counts = arrays.pop("prior.counts", None)
+        super()._decode_run(run, arrays, where, fail)   # any other run.* member: unknown
+        record = run.get("prior")
+        if isinstance(record, dict):
+            TypeModel._check_record(where, "__meta__.run_params.prior", record,
+                                    ("path", "sha256"))
+            if counts is None:
+                fail("run.prior.counts", "missing: run_params.prior embeds a type model, "
+                                         "whose counts are this member")
+            if not (record["path"] is None or isinstance(record["path"], str)):
+                fail("__meta__.run_params.prior.path", "must be a string or null")
+            model = TypeModel._from_record(where, "__meta__.run_params.prior", record,
+                                           counts, "run.prior.counts")
+            if model.fingerprint() != record["sha256"]:
+                fail("run.prior.counts", f"the embedded prior is corrupt: its content has "
+                                         f"sha256 {model.fingerprint()}, the checkpoint "
+                                         f"recorded {record['sha256']!r}")
+            run["prior"] = model
+        elif counts is not None:
+            fail("run.prior.counts", "unknown entry: run_params.prior embeds no type model")
+        elif record is not None and not isinstance(record, str):
+            fail("__meta__.run_params.prior", f"must be an embedded type model, a path or "
+                                              f"null, got {record!r}"[:300])
+        return run
+
+    def _run_mismatches(self, run: dict[str, Any]) -> list[str]:
+        """A checkpoint with an embedded prior loads only into an agent with the same prior
+        (by content): the state's pseudo-counts came from it."""
+        theirs = run.get("prior")
+        if "prior" not in self._run_params or not isinstance(theirs, TypeModel):
+            return []                   # no prior, or a checkpoint from before embedding
+        ours = self.prior_model_
+        if ours is not None and ours.fingerprint() == theirs.fingerprint():
+            return []
+        read = (f" read from {os.fspath(self.prior)!r}"
+                if isinstance(self.prior, str | os.PathLike) else "")
+        mine = ("no prior" if ours is None else
+                f"a prior{read} with content sha256 {ours.fingerprint()[:16]}...")
+        return [f"entry 'run.prior.counts': this agent has {mine}, the checkpoint a prior "
+                f"with content sha256 {theirs.fingerprint()[:16]}... ({theirs!r}; a prior "
+                f"file changed since the checkpoint was written?)"]
 
     # -- diagnostics -----------------------------------------------------------------------
     @property
@@ -825,8 +900,10 @@ class RAMRmax(AgentBase):
         integer = ambiguity != "split" or model.get("outcome_source",
                                                     self.outcome_source) == "info"
         counts, z, t_hat = arrays["counts"], arrays["z"], arrays["t_hat"]
-        check_counts(fail, "counts", counts, integer)
-        check_counts(fail, "z", z)
+        # A prior's pseudo-counts (w x its counts) need not be whole numbers.
+        whole = "pseudo" not in arrays or not arrays["pseudo"].any()
+        check_counts(fail, "counts", counts, integer and whole)
+        check_counts(fail, "z", z, whole)
         check_close(fail, "z", z, counts.sum(axis=2), "the sum of counts over outcomes")
         M = float(model["M"]) if isinstance(model["M"], int | float) else float(self._M)
         if not np.array_equal(arrays["known"], z >= M):
@@ -862,7 +939,7 @@ class RAMRmax(AgentBase):
         check_scalar_range(fail, "plan_iterations", scalars["plan_iterations"], 0)
         check_scalar_range(fail, "plan_seconds", scalars["plan_seconds"], 0.0)
         # z_last: the counts at the latest solve, so 0 <= z_last <= z (counts only grow).
-        check_counts(fail, "z_last", arrays["z_last"])
+        check_counts(fail, "z_last", arrays["z_last"], whole)
         if (arrays["z_last"] > z + 1e-9).any():
             c, a = (int(i) for i in np.argwhere(arrays["z_last"] > z + 1e-9)[0])
             fail("z_last", f"[{c}, {a}] = {arrays['z_last'][c, a]:g} is above z[{c}, {a}] = "

@@ -31,6 +31,7 @@ arrays' shape, negative or non-finite counts, t inconsistent with counts / z).
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import zipfile
@@ -231,13 +232,86 @@ class TypeModel:
         covered = out.sum(axis=2) > 0
         return out, covered
 
+    # -- identity --------------------------------------------------------------------------
+    def fingerprint(self) -> str:
+        """sha256 (hex) of what the model says: its names and counts (not ``source``).
+
+        Equal for two models that give a learner the same pseudo-counts, whichever file or
+        object they came from (a file's bytes differ between two saves of one model: the
+        archive stores times). Experiment configs and agent checkpoints record it, so that
+        a prior file that changed is noticed (docs/transfer.md).
+        """
+        head = json.dumps({"type_names": list(self.type_names),
+                           "action_names": list(self.action_names),
+                           "outcome_names": list(self.outcome_names),
+                           "shape": list(self.counts.shape)},
+                          sort_keys=True, separators=(",", ":"), ensure_ascii=True)
+        h = hashlib.sha256(head.encode())
+        h.update(b"\0")
+        # + 0.0 turns -0.0 into 0.0: equal counts, equal bytes.
+        h.update(np.ascontiguousarray(self.counts + 0.0, dtype="<f8").tobytes())
+        return h.hexdigest()
+
+    def _meta(self) -> dict[str, Any]:
+        """The ``__meta__`` document of the file (also embedded in agent checkpoints)."""
+        return {"format": _FORMAT, "version": TYPE_MODEL_VERSION,
+                "type_names": list(self.type_names), "action_names": list(self.action_names),
+                "outcome_names": list(self.outcome_names), "source": self.source}
+
+    @classmethod
+    def _check_record(cls, where: str, entry: str, record: Any,
+                      extra: tuple[str, ...] = ()) -> tuple[int, int, int]:
+        """Check a ``__meta__``-like record (the file's, or one embedded in an agent
+        checkpoint under the name ``entry``; ``extra``: keys it may hold besides the
+        file's); return the (k, m, l) its names give. Every failure is a
+        :class:`CheckpointError` naming ``where`` and the entry."""
+        fail = _failer(where)
+        if not isinstance(record, dict):
+            fail(entry, f"must be a JSON object, got {type(record).__name__}")
+        _check_format(where, record, _FORMAT, TYPE_MODEL_VERSION, "type model",
+                      "type model", entry)
+        wanted = {"format", "version", "type_names", "action_names", "outcome_names",
+                  "source", *extra}
+        for key in sorted(set(record) - wanted):
+            fail(f"{entry}.{key}", "unknown key")
+        for key in sorted(wanted - set(record)):
+            fail(f"{entry}.{key}", "missing")
+        sizes = []
+        for key in ("type_names", "action_names", "outcome_names"):
+            names = record[key]
+            if not isinstance(names, list) or not all(isinstance(x, str) and x
+                                                      for x in names):
+                fail(f"{entry}.{key}", f"must be a list of non-empty strings, got "
+                                       f"{names!r}"[:300])
+            if len(set(names)) != len(names):
+                fail(f"{entry}.{key}", "names must be unique")
+            sizes.append(len(names))
+        if not isinstance(record["source"], str):
+            fail(f"{entry}.source", "must be a string")
+        return sizes[0], sizes[1], sizes[2]
+
+    @classmethod
+    def _from_record(cls, where: str, entry: str, record: dict[str, Any],
+                     counts: np.ndarray, counts_entry: str = "counts") -> TypeModel:
+        """The model of a record checked by :meth:`_check_record` and its counts (their
+        dtype, shape and values checked here, failures naming ``counts_entry``)."""
+        fail = _failer(where)
+        sizes = tuple(len(record[key]) for key in ("type_names", "action_names",
+                                                   "outcome_names"))
+        if counts.dtype.kind != "f" or tuple(counts.shape) != sizes:
+            fail(counts_entry, f"has {counts.dtype} shape {tuple(counts.shape)}, expected "
+                               f"float (k, m, l) = {sizes} from the names in {entry}")
+        if not np.isfinite(counts).all() or (counts < 0).any():
+            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(counts) | (counts < 0))[0])
+            fail(counts_entry, f"{list(bad)} = {counts[bad]!r} is not a finite number >= 0")
+        return cls(tuple(record["type_names"]), tuple(record["action_names"]),
+                   tuple(record["outcome_names"]), counts, record["source"])
+
     # -- files -----------------------------------------------------------------------------
     def save(self, path: str | os.PathLike) -> None:
         """Write the model (format version 1, see the module docstring) atomically."""
-        meta = {"format": _FORMAT, "version": TYPE_MODEL_VERSION,
-                "type_names": list(self.type_names), "action_names": list(self.action_names),
-                "outcome_names": list(self.outcome_names), "source": self.source}
-        _write_archive(path, {_META: np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8),
+        _write_archive(path, {_META: np.frombuffer(json.dumps(self._meta()).encode(),
+                                                   dtype=np.uint8),
                               "counts": np.asarray(self.counts), "t": self.t})
 
     @classmethod
@@ -269,26 +343,7 @@ class TypeModel:
                 fail(_META, f"must be a 1-d uint8 array (JSON bytes) of at most "
                             f"{_META_MAX_BYTES} bytes, got {dtype} {shape}")
             meta = _parse_json(fail, _read_member(zf, info, fail))
-            _check_format(str(path), meta, _FORMAT, TYPE_MODEL_VERSION, "type model",
-                          "type model")
-            wanted = {"format", "version", "type_names", "action_names", "outcome_names",
-                      "source"}
-            for key in sorted(set(meta) - wanted):
-                fail(f"{_META}.{key}", "unknown key")
-            for key in sorted(wanted - set(meta)):
-                fail(f"{_META}.{key}", "missing")
-            sizes = []
-            for key in ("type_names", "action_names", "outcome_names"):
-                names = meta[key]
-                if not isinstance(names, list) or not all(isinstance(x, str) and x
-                                                          for x in names):
-                    fail(f"{_META}.{key}", f"must be a list of non-empty strings, got "
-                                           f"{names!r}"[:300])
-                if len(set(names)) != len(names):
-                    fail(f"{_META}.{key}", "names must be unique")
-                sizes.append(len(names))
-            if not isinstance(meta["source"], str):
-                fail(f"{_META}.source", "must be a string")
+            sizes = cls._check_record(str(path), _META, meta)
             for key in ("counts", "t"):
                 if key not in headers:
                     fail(key, "missing from the file")
@@ -298,11 +353,7 @@ class TypeModel:
                               f"{tuple(sizes)} from the names in __meta__")
             counts = _read_member(zf, headers["counts"][0], fail)
             t = _read_member(zf, headers["t"][0], fail)
-        if not np.isfinite(counts).all() or (counts < 0).any():
-            bad = tuple(int(i) for i in np.argwhere(~np.isfinite(counts) | (counts < 0))[0])
-            fail("counts", f"{list(bad)} = {counts[bad]!r} is not a finite number >= 0")
-        model = cls(tuple(meta["type_names"]), tuple(meta["action_names"]),
-                    tuple(meta["outcome_names"]), counts, meta["source"])
+        model = cls._from_record(str(path), _META, meta, counts)
         if not np.allclose(t, model.t, rtol=1e-9, atol=1e-12):
             bad = tuple(int(i) for i in np.argwhere(~np.isclose(t, model.t, rtol=1e-9,
                                                                atol=1e-12))[0])
