@@ -540,7 +540,12 @@ class RAMRmax(AgentBase):
         names = RAM(ram.kappa, None, ram.eta, ram.reward, ram.terminal,
                     _tuple_or_none(self.action_names), _tuple_or_none(self.type_names),
                     _tuple_or_none(self.outcome_names))
-        counts, covered = prior.align(names)
+        try:
+            counts, covered = prior.align(names)
+        except ValidationError as exc:   # the mismatch named, and which prior it is
+            what = (f" {os.fspath(self.prior)!r}" if isinstance(self.prior, str | os.PathLike)
+                    else "")
+            raise ValidationError(f"prior{what} does not fit this agent: {exc}") from None
         counts[~self._live_pairs] = 0.0
         # An outcome that eta makes impossible at every state of a type cannot be counted.
         self.pseudo_[...] = counts * w

@@ -31,6 +31,20 @@ A config file looks like this (every key is documented on the dataclass field it
 
 Errors from :func:`load_config` are :class:`ramrl.errors.ConfigError` whose message starts with
 ``FILE, line N: key.path:`` and which carry ``source``, ``line`` and ``key`` attributes.
+
+**A prior (type model file) in an agent's params** (issue 14, RAM-Rmax's ``prior``)::
+
+    [agents.params]
+    prior = "marble.npz"          # relative paths: to the config file's folder
+
+:func:`load_config` (and :func:`ramrl.experiments.sweep.run_sweep`, for configs built in
+code, relative to the working directory) replaces it by ``{path = <absolute path>, sha256
+= <content>}`` (:func:`resolve_priors`; the sha256 is
+:meth:`ramrl.agents.TypeModel.fingerprint`): the prior's *content* is then part of the
+config's hash and of each unit's, so a results folder made with one prior refuses to
+resume with a file of other content. A config may pin the content itself (``prior = {path
+= "marble.npz", sha256 = "..."}``). The unit function reads the file and checks its
+content again (:func:`prior_from_params`).
 """
 
 from __future__ import annotations
@@ -41,6 +55,7 @@ import importlib
 import json
 import math
 import numbers
+import os
 import re
 import tomllib
 from collections.abc import Callable, Mapping
@@ -70,6 +85,8 @@ __all__ = [
     "loads_config",
     "UNIT_FN_ALIASES",
     "resolve_unit_fn",
+    "prior_from_params",
+    "resolve_priors",
     "unit_hash",
 ]
 
@@ -343,8 +360,10 @@ def load_config(path: str | Path) -> SweepConfig:
 
     Raises:
         ConfigError: the file cannot be read, is not valid TOML, or has an unknown key, a
-            missing key, a value of the wrong type or out of range. The message names the
-            file, the line and the key; the error has ``source``, ``line``, ``key`` attributes.
+            missing key, a value of the wrong type or out of range, or a prior file that is
+            missing, not a type model or of other content than its pinned sha256. The
+            message names the file, the line and the key; the error has ``source``,
+            ``line``, ``key`` attributes.
     """
     path = Path(path)
     try:
@@ -353,7 +372,7 @@ def load_config(path: str | Path) -> SweepConfig:
         err = ConfigError(f"{path}: cannot read config: {exc}")
         err.source, err.line, err.key = str(path), None, None
         raise err from None
-    return loads_config(text, source=str(path))
+    return resolve_priors(loads_config(text, source=str(path)), path.parent)
 
 
 def loads_config(text: str, source: str = "<string>") -> SweepConfig:
@@ -478,6 +497,97 @@ def _build(cls: type[_C], data: Mapping[str, Any], prefix: str, check: Callable[
         object.__setattr__(candidate, f.name, data.get(f.name, _default(f)))
     check(checker(candidate, prefix))
     return cls(**{f.name: getattr(candidate, f.name) for f in dataclasses.fields(cls)})
+
+
+# --------------------------------------------------------------------------- priors
+
+_PRIOR_KEYS = {"path", "sha256"}
+
+
+def resolve_priors(config: SweepConfig, base: str | Path) -> SweepConfig:
+    """``config`` with each agent's ``params.prior`` as ``{"path": absolute, "sha256": ...}``.
+
+    A string is the path of a type model file (:class:`ramrl.agents.TypeModel`), relative
+    to ``base`` (:func:`load_config` passes the config file's folder); a table ``{path,
+    sha256}`` is the same with its content pinned. The file is read and its content sha256
+    (:meth:`~ramrl.agents.TypeModel.fingerprint`) recorded, so the prior's content is part
+    of :func:`config_hash` and :func:`unit_hash`. Already resolved entries are read again
+    (a file that changed since is refused). Agents without ``prior`` are unchanged.
+
+    Raises:
+        ConfigError: (file, line and key ``agents[i].params.prior`` named) the value is
+            neither a path nor such a table; the file is missing or not a type model; its
+            content differs from the pinned sha256.
+    """
+    from ramrl.agents.type_model import TypeModel
+    from ramrl.errors import CheckpointError
+
+    agents = []
+    for i, agent in enumerate(config.agents):
+        value = agent.params.get("prior")
+        if value is None:
+            agents.append(agent)
+            continue
+        key = f"agents[{i}].params.prior"
+        path, want = _prior_entry(config, key, value)
+        full = Path(path) if Path(path).is_absolute() else Path(base) / path
+        full = Path(os.path.abspath(full))
+        try:
+            model = TypeModel.load(full)
+        except CheckpointError as exc:
+            raise config_error(config, key, f"cannot use the prior: {exc}") from None
+        sha = model.fingerprint()
+        if want is not None and want != sha:
+            raise config_error(config, key, f"the type model file {full} has content sha256 "
+                                            f"{sha}, the config expects {want}: the file "
+                                            f"changed (or is another prior)")
+        params = {**agent.params, "prior": {"path": str(full), "sha256": sha}}
+        agents.append(dataclasses.replace(agent, params=params))
+    out = dataclasses.replace(config, agents=tuple(agents))
+    object.__setattr__(out, "_origin", getattr(config, "_origin", (None, {})))
+    return out
+
+
+def _prior_entry(config: SweepConfig, key: str, value: Any) -> tuple[str, str | None]:
+    if isinstance(value, str) and value.strip():
+        return value, None
+    if (isinstance(value, dict) and "path" in value and set(value) <= _PRIOR_KEYS
+            and isinstance(value["path"], str) and value["path"].strip()
+            and isinstance(value.get("sha256", ""), str)):
+        return value["path"], value.get("sha256")
+    raise config_error(config, key, f"expected the path of a type model file or a table "
+                                    f"{{path = \"...\", sha256 = \"...\"}}, got "
+                                    f"{_type_name(value)} {value!r}"[:400])
+
+
+def prior_from_params(value: Any) -> Any:
+    """The ``prior`` a learner gets for a config's ``params.prior``.
+
+    A resolved entry ``{"path", "sha256"}`` (:func:`resolve_priors`) becomes the
+    :class:`~ramrl.agents.TypeModel` read from ``path``, checked against ``sha256``; any
+    other value (a path, None) is returned unchanged.
+
+    Raises:
+        ValidationError: the file cannot be read as a type model, or its content is not
+            the one the config recorded (the message starts with ``prior``).
+    """
+    from ramrl.agents.type_model import TypeModel
+    from ramrl.errors import CheckpointError, ValidationError
+
+    if not isinstance(value, dict):
+        return value
+    if set(value) != _PRIOR_KEYS:
+        raise ValidationError(f"prior: expected {{path, sha256}} (resolve_priors), got "
+                              f"{sorted(value)}")
+    try:
+        model = TypeModel.load(value["path"])
+    except CheckpointError as exc:
+        raise ValidationError(f"prior: {exc}") from None
+    if model.fingerprint() != value["sha256"]:
+        raise ValidationError(f"prior: {value['path']} has content sha256 "
+                              f"{model.fingerprint()}, but this sweep was configured with "
+                              f"{value['sha256']}: the file changed since")
+    return model
 
 
 # --------------------------------------------------------------------------- key lines

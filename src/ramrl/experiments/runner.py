@@ -37,6 +37,7 @@ from ramrl.agents import MetRAMRmax, QLearning, RAMRmax, Rmax
 from ramrl.agents.q_learning import q_act, q_update
 from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step, ram_rmax_step_exact
 from ramrl.errors import ConfigError, ValidationError
+from ramrl.experiments.config import prior_from_params
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL
 from ramrl.ram import RAM
 
@@ -54,14 +55,18 @@ def make_agent(kind: str, ram: RAM, params: dict[str, Any], seed: Any, env: Any 
     """Build a learner of ``kind`` for an environment with model ``ram``.
 
     RAM-Rmax gets the environment's kappa, eta, reward and terminal types (what the paper's
-    learner is told); Rmax gets the flat reward and terminal states; Q-learning only sizes;
-    MetRAMRmax gets eta, rewards, terminal states and the features of ``env`` (not kappa).
+    learner is told; a config's ``prior`` entry is read by
+    :func:`ramrl.experiments.config.prior_from_params`); Rmax gets the flat reward and
+    terminal states; Q-learning only sizes; MetRAMRmax gets eta, rewards, terminal states
+    and the features of ``env`` (not kappa).
     """
     try:
         cls = AGENT_KINDS[kind]
     except KeyError:
         raise ConfigError(f"unknown agent kind {kind!r}; expected one of "
                           f"{sorted(AGENT_KINDS)}") from None
+    if isinstance(params.get("prior"), dict):  # a config's resolved prior: read and checked
+        params = {**params, "prior": prior_from_params(params["prior"])}
     try:
         if env is not None and hasattr(cls, "from_env"):
             return cls.from_env(env, seed=seed, **params)

@@ -614,10 +614,13 @@ class ResultsDir:
                                        f"({exc}); use fresh=True to start over") from exc
                 diffs = config_differences(old, new)
                 if diffs and not extend:
+                    prior = any(".params.prior" in d for d in diffs)
                     raise ResultsError(
                         f"{self.path} holds results of a different config; refusing to resume."
                         f" Differences (stored -> requested): " + "; ".join(diffs) +
-                        ". Use fresh=True (--fresh) to move the old results aside, or "
+                        (". The prior (type model file) differs from the one these results "
+                         "were made with: its path or its content (sha256)" if prior else "")
+                        + ". Use fresh=True (--fresh) to move the old results aside, or "
                         "extend=True (--extend) to add experiments or agents.")
                 bad = _extension_only(old, new) if diffs else []
                 if bad:

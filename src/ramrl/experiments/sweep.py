@@ -31,7 +31,7 @@ from typing import Any
 
 from ramrl.errors import ConfigError, ResultsError, ValidationError
 from ramrl.experiments.backends import Backend, LocalBackend, UnitOutcome, make_backend
-from ramrl.experiments.config import SweepConfig, UnitSpec
+from ramrl.experiments.config import SweepConfig, UnitSpec, resolve_priors
 from ramrl.experiments.preflight import check_runnable
 from ramrl.experiments.storage import ResultsDir, load_results, validate_unit_frame
 
@@ -195,6 +195,8 @@ def run_sweep(config: SweepConfig, out_dir: str | Path, *, workers: int | None =
     """
     if not isinstance(config, SweepConfig):
         raise ConfigError(f"config must be a SweepConfig, got {type(config).__name__}")
+    # A prior file's content becomes part of the config (and of its hash) before anything.
+    config = resolve_priors(config, Path.cwd())
     check_runnable(config, trusted_only=trusted_only)  # before any file is written
     runner = make_backend(backend, workers=workers, address=address)
     results = ResultsDir(out_dir).prepare(config, fresh=fresh, extend=extend)
