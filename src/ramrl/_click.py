@@ -31,7 +31,7 @@ import click
 from ramrl.errors import RamrlError
 
 __all__ = ["MAX_ABS_REWARD", "MAX_BITS", "MAX_EXPERIMENTS", "MAX_LOCK_ACTIONS",
-           "MAX_LOCK_STATES", "MAX_M", "MAX_MODEL_ACTIONS", "MAX_MODEL_SIZE",
+           "MAX_LOCK_STATES", "MAX_M", "MAX_MODEL_ACTIONS", "MAX_MODEL_SIZE", "MAX_PRIOR_WEIGHT",
            "MAX_RESOLUTION", "MAX_RESOLUTION_HEADINGS", "MAX_R_MAX", "MAX_RUNS",
            "MAX_SEED", "MAX_STEPS", "MAX_UNITS", "MAX_WORKERS", "ROBOT_RESOLUTION", "Backend",
            "BoundedInt", "FiniteFloat", "IntList", "RamrlCommand", "RamrlGroup", "check_units",
@@ -53,6 +53,8 @@ MAX_M = 1_000_000
 MAX_MODEL_SIZE = 10**12
 #: Actions given to ``ramrl bounds`` (m).
 MAX_MODEL_ACTIONS = 10**6
+#: The weight of a prior's counts as pseudo-counts (``--prior-weight``, > 0; issue 14).
+MAX_PRIOR_WEIGHT = 1e6
 #: Theorem 1's R_max (``--r-max``) and eps (``--epsilon``).
 MAX_R_MAX = 1e12
 #: Rewards given on the command line (``--step-reward``), in absolute value.

@@ -175,6 +175,15 @@ def _spec_file(tmp: Path) -> list[str]:
     return [str(tmp / "cfg.toml")]
 
 
+def _prior_file(tmp: Path) -> list[str]:
+    """A type model file of the marble maze's types (issue 14), given as --prior."""
+    from ramrl.agents import TypeModel
+    from ramrl.envs.layout import load_layout
+
+    TypeModel.from_ram(load_layout("marble_maze").ram, 10.0).save(tmp / "prior.npz")
+    return ["--prior", str(tmp / "prior.npz")]
+
+
 def _results_dir(tmp: Path) -> list[str]:
     (tmp / "res").mkdir()
     return [str(tmp / "res")]
@@ -196,7 +205,8 @@ COMMANDS: dict[tuple[str, ...], Spec] = {
                                 "outcomes": ["2"]}),
     ("generate",): Spec(lambda t: ["maze", "9"], [
         ("ramrl.cli.generate", "generate_layout", lambda *a, **k: TINY_LAYOUT)]),
-    ("sample-complexity",): Spec(lambda t: [], [
+    # --prior given, so that --prior-weight (drawn) is valid when in range.
+    ("sample-complexity",): Spec(_prior_file, [
         ("ramrl.experiments.sample_complexity", "sample_complexity_report",
          _sample_complexity_report)]),
     ("reproduce", "figure4"): Spec(lambda t: ["--out", str(t / "out")], [

@@ -1,22 +1,138 @@
-"""The transfer study (issue 14) at --quick: it runs, writes its files and its summary."""
+"""The transfer study (issue 14) at --quick: it runs, writes its files and its summary,
+resumes after an interruption without recomputing finished units, and takes a prior file."""
 
 from __future__ import annotations
 
+import json
+
 import pandas as pd
+import pytest
+from click.testing import CliRunner
 
 from ramrl.agents import TypeModel
+from ramrl.envs.layout import load_layout
+from ramrl.errors import ResultsError
+from ramrl.studies import transfer
 from ramrl.studies.transfer import clopper_pearson, reproduce_transfer
 
+MAZE = load_layout("marble_maze").ram
 
-def test_quick_run_writes_tables_and_summary(tmp_path) -> None:
-    result = reproduce_transfer(tmp_path, quick=True)
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    """An uninterrupted quick run."""
+    out = tmp_path_factory.mktemp("straight")
+    return out, reproduce_transfer(out, quick=True)
+
+
+def test_quick_run_writes_tables_and_summary(straight) -> None:
+    out, result = straight
     s = result["summary"]
     assert s["parts"]["seen"]["prior_unknown_pairs_at_step_1"]["max"] == 0
-    table = pd.read_parquet(tmp_path / "episodes.parquet")
+    table = pd.read_parquet(out / "episodes.parquet")
     assert set(table.part) == {"learn", "seen", "unseen", "changed"}
-    assert TypeModel.load(tmp_path / "prior.npz").z.sum() > 0
-    text = (tmp_path / "summary.md").read_text()
+    assert TypeModel.load(out / "prior.npz").z.sum() > 0
+    text = (out / "summary.md").read_text()
     assert "| target | ours | met |" in text and "robot part" in text
+    units = sorted(p.name for p in (out / "units").iterdir())
+    assert len([u for u in units if u.endswith(".parquet")]) == 1 + 3 * 2
+
+
+def test_an_interrupted_run_resumes_to_the_same_tables(straight, tmp_path,
+                                                       monkeypatch) -> None:
+    out0, result0 = straight
+    real = transfer._transfer_unit
+    calls: list[tuple[str, int]] = []
+
+    def interrupting(part, seed, *args, **kwargs):
+        if len(calls) == 3:
+            raise KeyboardInterrupt
+        calls.append((part, seed))
+        return real(part, seed, *args, **kwargs)
+
+    monkeypatch.setattr(transfer, "_transfer_unit", interrupting)
+    with pytest.raises(KeyboardInterrupt):
+        reproduce_transfer(tmp_path, quick=True)
+    assert calls == [("seen", 0), ("seen", 1), ("unseen", 0)]
+    assert not (tmp_path / "episodes.parquet").exists()
+    # The rerun computes only the units that were not finished, and learns nothing again.
+    calls.clear()
+    monkeypatch.setattr(transfer, "_transfer_unit",
+                        lambda part, seed, *a, **k: (calls.append((part, seed)),
+                                                     real(part, seed, *a, **k))[1])
+    monkeypatch.setattr(transfer, "_learn", lambda *a, **k: pytest.fail("learned again"))
+    result = reproduce_transfer(tmp_path, quick=True)
+    assert calls == [("unseen", 1), ("changed", 0), ("changed", 1)]
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "episodes.parquet"),
+                                  pd.read_parquet(out0 / "episodes.parquet"))
+    assert result["summary"]["parts"] == result0["summary"]["parts"]
+    assert (tmp_path / "prior.npz").read_bytes() and TypeModel.load(
+        tmp_path / "prior.npz").fingerprint() == TypeModel.load(out0 / "prior.npz").fingerprint()
+    # A damaged unit file is set aside and that unit alone is redone.
+    unit = next((tmp_path / "units").glob("changed-*-s001.parquet"))
+    unit.write_bytes(b"not parquet")
+    calls.clear()
+    reproduce_transfer(tmp_path, quick=True)
+    assert calls == [("changed", 1)]
+    assert unit.with_name(unit.name + ".damaged").exists()
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "episodes.parquet"),
+                                  pd.read_parquet(out0 / "episodes.parquet"))
+
+
+def test_another_config_is_refused_and_fresh_moves_it_aside(tmp_path) -> None:
+    out = tmp_path / "out"
+    reproduce_transfer(out, quick=True, seeds=1, runs=1, learn_runs=2)
+    with pytest.raises(ResultsError, match=r"another config.*runs: 1 -> 2.*--fresh"):
+        reproduce_transfer(out, quick=True, seeds=1, runs=2, learn_runs=2)
+    reproduce_transfer(out, quick=True, seeds=1, runs=2, learn_runs=2, fresh=True)
+    assert json.loads((out / "config.json").read_text())["runs"] == 2
+    assert len(list(tmp_path.glob("out.old-*"))) == 1
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "notes.txt").write_text("mine")
+    with pytest.raises(ResultsError, match="not a resumable transfer folder"):
+        reproduce_transfer(tmp_path / "other", quick=True, seeds=1, runs=1, learn_runs=2)
+    with pytest.raises(ResultsError, match="refusing to move"):
+        reproduce_transfer(tmp_path / "other", quick=True, seeds=1, runs=1, learn_runs=2,
+                           fresh=True)
+    assert (tmp_path / "other" / "notes.txt").read_text() == "mine"
+
+
+def test_a_given_prior_replaces_the_learn_part(tmp_path) -> None:
+    model = TypeModel.from_ram(MAZE, 10.0, source="true t")
+    model.save(tmp_path / "maze.npz")
+    out = tmp_path / "out"
+    result = reproduce_transfer(out, quick=True, seeds=1, runs=1,
+                                prior=tmp_path / "maze.npz")
+    table = pd.read_parquet(out / "episodes.parquet")
+    assert "learn" not in set(table.part)
+    config = result["summary"]["config"]
+    assert config["prior"] == {"path": str(tmp_path / "maze.npz"),
+                               "sha256": model.fingerprint()} and config["learn_runs"] is None
+    assert TypeModel.load(out / "prior.npz").fingerprint() == model.fingerprint()
+    assert result["summary"]["parts"]["seen"]["prior_unknown_pairs_at_step_1"]["max"] == 0
+    TypeModel.from_ram(MAZE, 20.0).save(tmp_path / "maze.npz")     # other content
+    with pytest.raises(ResultsError, match=r"prior\.sha256"):
+        reproduce_transfer(out, quick=True, seeds=1, runs=1, prior=tmp_path / "maze.npz")
+
+
+def test_the_command_reports_bad_priors_cleanly(tmp_path) -> None:
+    import numpy as np
+
+    from ramrl.cli import main
+
+    (tmp_path / "junk.npz").write_bytes(b"junk")
+    TypeModel(("open",), ("jump",), ("north",), np.array([[[9.0]]])).save(tmp_path / "bad.npz")
+    for name, what in (("junk.npz", "Invalid value for '--prior'"),
+                       ("bad.npz", "does not fit this agent (the maze's types, actions "
+                                   "and outcomes): action 'north'"),
+                       ("none.npz", "does not exist")):
+        res = CliRunner().invoke(main, ["reproduce", "transfer", "--quick", "--seeds", "1",
+                                        "--runs", "1", "--out", str(tmp_path / f"out-{name}"),
+                                        "--prior", str(tmp_path / name)])
+        assert res.exit_code != 0 and "Traceback" not in res.output, res.output
+        errors = [line for line in res.output.splitlines() if line.startswith("Error:")]
+        assert len(errors) == 1 and what in errors[0], res.output
+        assert not (tmp_path / f"out-{name}").exists()        # refused before any file
 
 
 def test_clopper_pearson() -> None:

@@ -9,6 +9,7 @@ from ramrl._click import (
     MAX_M,
     MAX_MODEL_ACTIONS,
     MAX_MODEL_SIZE,
+    MAX_PRIOR_WEIGHT,
     MAX_R_MAX,
     MAX_RUNS,
     MAX_SEED,
@@ -165,19 +166,41 @@ def bounds(states, actions, types, outcomes, epsilon, delta, gamma, r_max, env_i
               default=0.05, show_default=True)
 @click.option("--gamma", "-g", type=FiniteFloat(0, 1), default=1.0, show_default=True)
 @click.option("--seed", type=BoundedInt(0, MAX_SEED), default=0, show_default=True)
+@click.option("--prior", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="A type model file (docs/transfer.md) RAM-Rmax starts from: its counts "
+                   "x --prior-weight are pseudo-counts, matched by type, action and outcome "
+                   "name.")
+@click.option("--prior-weight", default=None,
+              type=FiniteFloat(0, MAX_PRIOR_WEIGHT, low_open=True),
+              help="Weight w of the prior's counts (a pair is known from step 1 iff w z >= "
+                   "M) [default 1; needs --prior].")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON.")
 def sample_complexity(env_id, agent, M, episodes, max_steps, epsilon, delta, gamma, seed,
-                      as_json) -> None:
+                      prior, prior_weight, as_json) -> None:
     """Count the steps on which the agent's action is not eps-optimal (Q*(s, a) < V*(s) -
     eps, from the env's true RAM) and print the count beside Theorem 1's bound."""
-    from ramrl.agents import RAMRmax, Rmax
+    from ramrl.agents import RAMRmax, Rmax, TypeModel
     from ramrl.envs.combination_lock import knowledge
+    from ramrl.errors import CheckpointError
     from ramrl.experiments.sample_complexity import sample_complexity_report
 
+    if prior is not None and agent != "ram-rmax":
+        raise click.UsageError("--prior is for --agent ram-rmax (Rmax has no types)")
+    if prior_weight is not None and prior is None:
+        raise click.UsageError("--prior-weight needs --prior")
+    model = None
+    if prior is not None:
+        try:
+            model = TypeModel.load(prior)
+        except CheckpointError as exc:
+            raise click.BadParameter(str(exc), param_hint="'--prior'") from None
     env, ram = _make_env(env_id)
     kn = knowledge(env, "both-known")
     if agent == "ram-rmax":
-        learner = RAMRmax.from_ram(ram, r_max=kn.r_max, M=M, gamma=gamma, seed=seed)
+        # The path (read and checked above): mismatch messages then name the file.
+        extra = {} if model is None else {"prior": prior, "prior_weight": (
+            1.0 if prior_weight is None else prior_weight)}
+        learner = RAMRmax.from_ram(ram, r_max=kn.r_max, M=M, gamma=gamma, seed=seed, **extra)
     else:
         learner = Rmax.from_ram(ram, r_max=kn.r_max, M=M, gamma=gamma, seed=seed)
     rep = sample_complexity_report(env, learner, epsilon=epsilon, delta=delta, gamma=gamma,

@@ -22,6 +22,16 @@ Parts (each a row group of ``episodes.parquet``, column ``part``):
 False alarms are the re-learned pairs of the prior agents in ``seen`` and ``unseen``
 (unchanged dynamics), with Clopper-Pearson intervals over seeds (scipy.stats).
 Not yet done: the robot part (k surfaces); see docs/transfer.md.
+
+**Units and resuming.** Each part is a set of :class:`TransferUnit` (one layout: its
+learners and runs; ``learn`` is one unit), stored as ``units/<name>.json`` (the unit's
+numbers, with the content sha256 of the prior it used) and then ``units/<name>.parquet``
+(its rows; written last, its presence marks the unit finished). Rerunning the same command
+resumes: finished units are read back, not recomputed, and the tables equal those of an
+uninterrupted run (every unit's rows depend only on its own seeds). ``config.json`` holds
+the parameters (and the prior's path and sha256 when given with ``--prior``): a rerun with
+other parameters or another prior is refused; ``--fresh`` moves the old folder aside. A
+new part is one entry of :data:`PARTS` (its seed index and its unit function).
 """
 
 from __future__ import annotations
@@ -30,6 +40,9 @@ import io
 import json
 import os
 import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -37,10 +50,20 @@ import click
 import numpy as np
 import pandas as pd
 
-from ramrl._click import MAX_EXPERIMENTS, MAX_RUNS, MAX_SEED, BoundedInt, RamrlCommand
+from ramrl._click import (
+    MAX_EXPERIMENTS,
+    MAX_PRIOR_WEIGHT,
+    MAX_RUNS,
+    MAX_SEED,
+    BoundedInt,
+    FiniteFloat,
+    RamrlCommand,
+)
 from ramrl._json import jsonable
+from ramrl.errors import CheckpointError, ResultsError
 
-__all__ = ["TARGETS", "clopper_pearson", "command", "reproduce_transfer", "summary_markdown"]
+__all__ = ["PARTS", "TARGETS", "Part", "TransferUnit", "clopper_pearson", "command",
+           "reproduce_transfer", "summary_markdown", "transfer_units"]
 
 #: The issue's targets, printed beside our numbers.
 TARGETS: dict[str, str] = {
@@ -122,7 +145,8 @@ def _seen_patterns(prior: Any) -> list[str]:
 
 
 def _transfer_unit(part: str, seed: int, runs: int, prior: Any, allowed: list[str] | None,
-                   slip: float, ss: np.random.SeedSequence) -> tuple[list[dict], dict]:
+                   slip: float, ss: np.random.SeedSequence,
+                   prior_weight: float = 1.0) -> tuple[list[dict], dict]:
     from ramrl.agents import RAMRmax
     from ramrl.envs.generate import generated_layout
     from ramrl.envs.gridworld import GridWorldEnv
@@ -137,7 +161,8 @@ def _transfer_unit(part: str, seed: int, runs: int, prior: Any, allowed: list[st
     a_ss, e_ss = ss.spawn(2)
     ep_seeds = e_ss.generate_state(runs)
     for variant, vs in zip(variants, a_ss.spawn(len(variants)), strict=False):
-        kw: dict[str, Any] = {"prior": prior} if variant == "prior" else {}
+        kw: dict[str, Any] = ({"prior": prior, "prior_weight": prior_weight}
+                              if variant == "prior" else {})
         agent = RAMRmax.from_ram(ram, r_max=1.0, M=M, seed=np.random.default_rng(vs),
                                  replan="doubling", **kw)
         detect_log: list[tuple[int, int, int]] = []
@@ -160,6 +185,210 @@ def _transfer_unit(part: str, seed: int, runs: int, prior: Any, allowed: list[st
             info["live_types"] = sorted({names[c] for c in np.unique(ram.kappa)
                                          if not ram.terminal[c]})
     return rows, info
+
+
+# ---------------------------------------------------------------------------------------
+# Units: what is stored, resumed and never recomputed
+# ---------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class TransferUnit:
+    """One unit: the prior's learning (``part = "learn"``), or one layout of a part of
+    :data:`PARTS` with its learners and runs."""
+
+    part: str
+    seed: int
+    runs: int
+    root_seed: int
+    prior_weight: float = 1.0
+
+    @property
+    def name(self) -> str:
+        """The file stem under ``units/``."""
+        return f"{self.part}-r{self.runs}-s{self.seed:03d}"
+
+    def seed_sequence(self) -> np.random.SeedSequence:
+        """``SeedSequence(root_seed)``'s child of the part (:attr:`Part.index`; learn: 0),
+        then its child ``seed``: a unit's streams depend on nothing else."""
+        if self.part == "learn":
+            return np.random.SeedSequence(self.root_seed, spawn_key=(0,))
+        return np.random.SeedSequence(self.root_seed,
+                                      spawn_key=(PARTS[self.part].index, self.seed))
+
+
+@dataclass(frozen=True)
+class Context:
+    """What the units of every part share: the prior and the patterns it has seen."""
+
+    prior: Any
+    seen: list[str] = field(default_factory=list)
+
+
+@dataclass(frozen=True)
+class Part:
+    """One kind of unit.
+
+    Attributes:
+        index: its child of the root seed (fixed once results exist: it sets the seeds).
+        run: ``run(unit, context) -> (rows, info)``: the unit's rows (one per run and
+            learner, the columns of ``episodes.parquet``) and its JSON-able numbers for the
+            summary.
+        count: the preset key giving its number of units (``"seeds"``).
+    """
+
+    index: int
+    run: Callable[[TransferUnit, Context], tuple[list[dict], dict]]
+    count: str = "seeds"
+
+
+def _maze_part(unit: TransferUnit, ctx: Context, *, restrict: bool,
+               slip: float) -> tuple[list[dict], dict]:
+    return _transfer_unit(unit.part, unit.seed, unit.runs, ctx.prior,
+                          ctx.seen if restrict else None, slip, unit.seed_sequence(),
+                          unit.prior_weight)
+
+
+#: The parts after ``learn``, in the order of the tables: name -> :class:`Part`.
+PARTS: dict[str, Part] = {
+    "seen": Part(1, partial(_maze_part, restrict=True, slip=0.1)),
+    "unseen": Part(2, partial(_maze_part, restrict=False, slip=0.1)),
+    "changed": Part(3, partial(_maze_part, restrict=True, slip=0.3)),
+}
+
+
+def transfer_units(preset: dict[str, Any], root_seed: int, *, learn: bool = True,
+                   prior_weight: float = 1.0) -> list[TransferUnit]:
+    """Every unit of a run with ``preset`` (``runs``, ``learn_runs``, ``seeds``): ``learn``
+    first (unless the prior is given), then each part of :data:`PARTS` in order."""
+    units = [TransferUnit("learn", 0, preset["learn_runs"], root_seed)] if learn else []
+    for part, spec in PARTS.items():
+        units += [TransferUnit(part, i, preset["runs"], root_seed, prior_weight)
+                  for i in range(int(preset[spec.count]))]
+    return units
+
+
+def _write_unit(units_dir: Path, unit: TransferUnit, rows: list[dict], info: dict,
+                sha: str) -> None:
+    from ramrl.experiments.storage import atomic_write_bytes, atomic_write_json
+
+    frame = pd.DataFrame(rows)
+    info = {**info, "unit": asdict(unit), "rows": len(frame), "prior_sha256": sha}
+    atomic_write_json(units_dir / f"{unit.name}.json", jsonable(info))
+    buf = io.BytesIO()
+    frame.to_parquet(buf, index=False)
+    # The rows last: their file marks the unit finished.
+    atomic_write_bytes(units_dir / f"{unit.name}.parquet", buf.getvalue())
+
+
+def _read_unit(units_dir: Path, unit: TransferUnit,
+               sha: str | None) -> tuple[pd.DataFrame, dict] | None:
+    """A finished unit's (rows, info), or None: not finished, damaged (set aside as
+    ``*.damaged``), another unit's, or made with another prior than ``sha``."""
+    rows_path = units_dir / f"{unit.name}.parquet"
+    info_path = units_dir / f"{unit.name}.json"
+    if not rows_path.is_file():
+        return None
+    try:
+        frame = pd.read_parquet(rows_path)
+        info = json.loads(info_path.read_text())
+        ok = (info["unit"] == json.loads(json.dumps(asdict(unit))) and info["rows"] == len(frame)
+              and (sha is None or info["prior_sha256"] == sha))
+    except Exception:  # noqa: BLE001 -- unreadable or incomplete: redo the unit
+        ok = False
+    if not ok:
+        for f in (rows_path, info_path):
+            if f.exists():
+                os.replace(f, f.with_name(f.name + ".damaged"))
+        return None
+    return frame, info
+
+
+def _learned_prior(out: Path, unit: TransferUnit) -> tuple[Any, pd.DataFrame]:
+    """The learn unit's prior (``prior.npz``) and rows: read back if finished and intact,
+    else learned (again)."""
+    from ramrl.agents import TypeModel
+
+    units_dir = out / "units"
+    done = _read_unit(units_dir, unit, None)
+    if done is not None:
+        try:
+            model = TypeModel.load(out / "prior.npz")
+        except CheckpointError:
+            model = None
+        if model is not None and model.fingerprint() == done[1]["prior_sha256"]:
+            return model, done[0]
+        for f in (units_dir / f"{unit.name}.parquet", units_dir / f"{unit.name}.json"):
+            os.replace(f, f.with_name(f.name + ".damaged"))
+    model, table = _learn(unit.runs, unit.seed_sequence())
+    model.save(out / "prior.npz")
+    _write_unit(units_dir, unit, table.to_dict("records"), {"part": "learn"},
+                model.fingerprint())
+    done = _read_unit(units_dir, unit, model.fingerprint())
+    if done is None:
+        raise ResultsError(f"{units_dir / unit.name}: written but not readable back")
+    return model, done[0]
+
+
+def _check_prior(model: Any, path: str | None) -> None:
+    """A given prior must fit the generated mazes (their actions, outcomes and wall-pattern
+    type names) and have seen a pattern (the ``seen`` part's layouts use only those).
+
+    Raises:
+        ValidationError: naming the prior and the mismatch.
+    """
+    from ramrl.envs.layout import load_layout
+    from ramrl.errors import ValidationError
+
+    try:
+        model.align(load_layout("marble_maze").ram)
+    except ValidationError as exc:
+        raise ValidationError(f"prior {path!r} does not fit this agent (the maze's types, "
+                              f"actions and outcomes): {exc}") from None
+    if not _seen_patterns(model):
+        raise ValidationError(f"prior {path!r} has seen no wall pattern (all four actions "
+                              f"with z >= M = {M}): the seen part has no layout to transfer "
+                              f"to")
+
+
+def _prepare(out: Path, config: dict[str, Any], fresh: bool) -> None:
+    """Create or reopen ``out`` for ``config``: refuse one made with another config (or not
+    a transfer folder), or move it aside first with ``fresh`` (nothing is deleted)."""
+    from ramrl.experiments.storage import atomic_write_json, config_differences
+
+    cfg_path = out / "config.json"
+
+    def stored() -> dict[str, Any] | None:
+        if not cfg_path.is_file():
+            return None
+        try:
+            old = json.loads(cfg_path.read_text())
+        except (OSError, ValueError) as exc:
+            raise ResultsError(f"{cfg_path}: unreadable ({exc}); use --fresh to move the "
+                               f"folder aside") from None
+        return old if isinstance(old, dict) else {}
+
+    if fresh and out.is_dir() and any(out.iterdir()):
+        old = stored()
+        if old is None or old.get("study") != "transfer":
+            raise ResultsError(f"refusing to move {out} aside (--fresh): it has no "
+                               f"config.json of a transfer run; move or delete it yourself")
+        aside = out.with_name(f"{out.name}.old-{time.strftime('%Y%m%d-%H%M%S')}")
+        os.rename(out, aside)
+    out.mkdir(parents=True, exist_ok=True)
+    old = stored()
+    if old is None and any(p for p in out.iterdir() if not p.name.startswith(".")):
+        raise ResultsError(f"{out} is not empty and has no config.json: not a resumable "
+                           f"transfer folder (or written before transfer resumed); use "
+                           f"another --out")
+    if old is not None:
+        diffs = config_differences(old, config)
+        if diffs:
+            raise ResultsError(f"{out} holds a transfer run of another config ({cfg_path}); "
+                               f"refusing to resume. Differences (stored -> requested): "
+                               + "; ".join(diffs) + ". Use --fresh to move it aside, or "
+                               "another --out.")
+    atomic_write_json(cfg_path, config)
 
 
 def _elbow(values: np.ndarray, v_star: float, frac: float = 0.9) -> int | None:
@@ -299,16 +528,33 @@ def summary_markdown(s: dict[str, Any]) -> str:
 
 def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
                        seeds: int | None = None, runs: int | None = None,
-                       learn_runs: int | None = None, root_seed: int = 2014) -> dict[str, Any]:
-    """Run the study and write episodes.parquet/csv, prior.npz, plots, summary.md/json.
+                       learn_runs: int | None = None, root_seed: int = 2014,
+                       prior: str | os.PathLike | None = None,
+                       prior_weight: float | None = None, fresh: bool = False,
+                       progress: bool = False) -> dict[str, Any]:
+    """Run (or resume) the study and write episodes.parquet/csv, prior.npz, plots,
+    summary.md/json.
 
     ``quick`` (CI): 2 seeds x 3 runs per part after 30 learning runs: seconds. The
     default: 50 seeds x 30 runs per part after 500 learning runs (see docs/transfer.md
-    for its wall time). Not resumable: a call recomputes everything.
+    for its wall time). Resumable (module docstring): a rerun computes only the units
+    that are not finished.
+
+    Args:
+        prior: a type model file to use instead of the ``learn`` part (its path and content
+            sha256 are part of the config; a copy is written as ``prior.npz``).
+        prior_weight: w, the prior's counts x w are the pseudo-counts (default 1).
+        fresh: move an existing results folder aside first.
+        progress: print a line per finished unit (stderr).
 
     Returns:
         ``{"summary": dict, "files": [...], "seconds": float}``.
+
+    Raises:
+        CheckpointError: ``prior`` is missing or not a type model file.
+        ResultsError: ``out_dir`` holds a run of another config (or another prior).
     """
+    from ramrl.agents import TypeModel
     from ramrl.analysis.plots import plot_learning_curves
     from ramrl.experiments.storage import atomic_write_bytes, atomic_write_json
 
@@ -318,25 +564,48 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
     for key, val in (("seeds", seeds), ("runs", runs), ("learn_runs", learn_runs)):
         if val is not None:
             preset[key] = int(val)
+    weight = 1.0 if prior_weight is None else float(prior_weight)
+    given = None if prior is None else TypeModel.load(prior)   # checked before any file
+    prior_path = None if prior is None else os.path.abspath(os.fspath(prior))
+    if given is not None:
+        _check_prior(given, prior_path)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    root = np.random.SeedSequence(root_seed)
-    learn_ss, seen_ss, unseen_ss, ch_ss = root.spawn(4)
-    prior, learn_table = _learn(preset["learn_runs"], learn_ss)
-    prior.save(out / "prior.npz")
-    seen = _seen_patterns(prior)
-    rows: list[dict] = learn_table.to_dict("records")
+    config: dict[str, Any] = {"study": "transfer", "root_seed": root_seed, **preset,
+                              "prior_weight": weight, "prior": None}
+    if given is not None:
+        config["learn_runs"] = None
+        config["prior"] = {"path": prior_path, "sha256": given.fingerprint()}
+    _prepare(out, config, fresh)
+    units = transfer_units(preset, root_seed, learn=given is None, prior_weight=weight)
+    units_dir = out / "units"
+    units_dir.mkdir(exist_ok=True)
+    rows: list[dict] = []
+    if given is None:
+        model, learn_frame = _learned_prior(out, units[0])
+        rows += learn_frame.to_dict("records")
+    else:
+        model = given
+        given.save(out / "prior.npz")
+    sha = model.fingerprint()
+    ctx = Context(model, _seen_patterns(model))
     infos: list[dict] = []
-    for part, ss, allowed, slip in (("seen", seen_ss, seen, 0.1),
-                                    ("unseen", unseen_ss, None, 0.1),
-                                    ("changed", ch_ss, seen, 0.3)):
-        for i, unit_ss in enumerate(ss.spawn(preset["seeds"])):
-            r, info = _transfer_unit(part, i, preset["runs"], prior, allowed, slip, unit_ss)
-            rows += r
-            infos.append(info)
+    for unit in units:
+        if unit.part == "learn":
+            continue
+        done = _read_unit(units_dir, unit, sha)
+        if done is None:
+            r, info = PARTS[unit.part].run(unit, ctx)
+            _write_unit(units_dir, unit, r, info, sha)
+            done = _read_unit(units_dir, unit, sha)
+            if done is None:
+                raise ResultsError(f"{units_dir / unit.name}: written but not readable back")
+            if progress:
+                click.echo(f"done {unit.name}", err=True)
+        rows += done[0].to_dict("records")
+        infos.append(done[1])
     table = pd.DataFrame(rows)
-    summary = summarize(table, infos, prior, seen)
-    summary["config"] = {"study": "transfer", "root_seed": root_seed, **preset}
+    summary = summarize(table, infos, model, ctx.seen)
+    summary["config"] = config
     summary["units"] = infos
     buf = io.BytesIO()
     table.to_parquet(buf, index=False)
@@ -361,7 +630,7 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
 
 @click.command("transfer", cls=RamrlCommand)
 @click.option("--out", "out", default="results/transfer", show_default=True,
-              type=click.Path(file_okay=False), help="Results folder.")
+              type=click.Path(file_okay=False), help="Results folder (resumable).")
 @click.option("--quick", is_flag=True, help="A seconds-long run (CI): 2 seeds x 3 runs.")
 @click.option("--seeds", default=None, type=BoundedInt(1, MAX_EXPERIMENTS),
               help="Layouts (seeds) per part [default 50; quick 2].")
@@ -369,17 +638,35 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
               help="Runs per layout and learner [default 30; quick 3].")
 @click.option("--learn-runs", default=None, type=BoundedInt(1, MAX_RUNS),
               help="Runs on the marble maze that learn the prior [default 500; quick 30].")
+@click.option("--prior", default=None, type=click.Path(exists=True, dir_okay=False),
+              help="A type model file to transfer instead of learning one on the marble "
+                   "maze (the learn part is skipped).")
+@click.option("--prior-weight", default=None,
+              type=FiniteFloat(0, MAX_PRIOR_WEIGHT, low_open=True),
+              help="Weight w of the prior's counts as pseudo-counts [default 1].")
 @click.option("--seed", "root_seed", default=2014, show_default=True,
               type=BoundedInt(0, MAX_SEED), help="Root seed.")
+@click.option("--fresh", is_flag=True, help="Move an existing results folder aside first.")
+@click.option("--progress", is_flag=True, help="Print a line per finished unit.")
 def command(out: str, quick: bool, seeds: int | None, runs: int | None,
-            learn_runs: int | None, root_seed: int) -> None:
+            learn_runs: int | None, prior: str | None, prior_weight: float | None,
+            root_seed: int, fresh: bool, progress: bool) -> None:
     """Transfer (issue 14): a marble-maze prior on generated mazes, and changed dynamics.
 
     Writes episodes.parquet/csv, prior.npz (the type model file), transfer-seen*.png/svg,
     summary.md/json. The default run takes 2 to 5 minutes on one core
-    (docs/transfer.md states the measured wall time); --quick takes seconds.
+    (docs/transfer.md states the measured wall time); --quick takes seconds. Re-running
+    the same command resumes.
     """
+    from ramrl.agents import TypeModel
+
+    if prior is not None:
+        try:
+            TypeModel.load(prior)
+        except CheckpointError as exc:
+            raise click.BadParameter(str(exc), param_hint="'--prior'") from None
     result = reproduce_transfer(out, quick=quick, seeds=seeds, runs=runs,
-                                learn_runs=learn_runs, root_seed=root_seed)
+                                learn_runs=learn_runs, root_seed=root_seed, prior=prior,
+                                prior_weight=prior_weight, fresh=fresh, progress=progress)
     click.echo(summary_markdown(result["summary"]))
     click.echo(f"Files: {', '.join(result['files'])} ({result['seconds']:.0f} s)")
