@@ -61,7 +61,9 @@ __all__ = [
     "CLOTH",
     "HAND_TUNED_MEANS",
     "OUTCOME_BINS",
+    "RESERVED_NAMES",
     "SURFACES",
+    "SURFACE_RGB",
     "TYPES",
     "WOOD",
     "ColourClassifier",
@@ -77,6 +79,8 @@ __all__ = [
     "integrate",
     "render_overhead",
     "robot_frame_motion",
+    "surface_colours",
+    "surface_labels",
 ]
 
 #: Action indices and names (the paper's three actions).
@@ -139,6 +143,15 @@ class RobotParams:
             so a robot crossing from wood to cloth slows down mid-action.
         action_ms, pause_ms: the action and pause durations (500 ms, 250 ms), for the record;
             the per-action quantities above already include the coasting of the pause.
+        surfaces: further surfaces beyond wood and cloth (issue 14's k surfaces), as
+            ``(name, forward factor, turn factor)`` triples relative to wood (a mapping
+            ``{name: (forward, turn)}`` is accepted too), e.g. ``(("carpet", 0.55, 0.6),)``.
+            Names are unique non-empty strings other than wood, cloth (set by
+            ``cloth_forward`` / ``cloth_turn``), boundary and goal (the terminal types);
+            factors are > 0. Default: none (the paper's two surfaces).
+
+    Raises:
+        ValidationError: a factor <= 0 or not finite, a bad, duplicate or reserved name.
     """
 
     forward_step: float = 0.09
@@ -153,6 +166,7 @@ class RobotParams:
     substeps: int = 10
     action_ms: int = 500
     pause_ms: int = 250
+    surfaces: tuple[tuple[str, float, float], ...] = ()
 
     def __post_init__(self) -> None:
         for name in ("forward_step", "turn_step", "cloth_forward", "cloth_turn"):
@@ -161,16 +175,93 @@ class RobotParams:
                      "turn_slip"):
             v.real(name, getattr(self, name), 0.0, None)
         v.positive_int("substeps", self.substeps)
+        object.__setattr__(self, "surfaces", _surface_speeds(self.surfaces))
 
-    def factors(self, surface: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(forward, turn) speed factors for an int array of surfaces (wood 1, cloth <1)."""
-        cloth = np.asarray(surface) == CLOTH
-        return (np.where(cloth, self.cloth_forward, 1.0),
-                np.where(cloth, self.cloth_turn, 1.0))
+    @property
+    def surface_names(self) -> tuple[str, ...]:
+        """Every surface this robot has a speed for: wood, cloth, then ``surfaces``."""
+        return SURFACES + tuple(name for name, _, _ in self.surfaces)
+
+    def speed(self, name: str) -> tuple[float, float]:
+        """(forward, turn) speed factors of the surface called ``name`` (wood: 1, 1).
+
+        Raises:
+            ValidationError: a surface this robot has no speed for.
+        """
+        if name == "wood":
+            return 1.0, 1.0
+        if name == "cloth":
+            return self.cloth_forward, self.cloth_turn
+        for other, fwd, turn in self.surfaces:
+            if other == name:
+                return fwd, turn
+        raise ValidationError(f"surface {name!r} has no speed: RobotParams knows "
+                              f"{list(self.surface_names)}; add (name, forward, turn) to "
+                              f"RobotParams(surfaces=...)")
+
+    def factors(self, surface: np.ndarray, names: Sequence[str] = SURFACES
+                ) -> tuple[np.ndarray, np.ndarray]:
+        """(forward, turn) speed factors for an int array of surfaces.
+
+        Args:
+            surface: int indices into ``names``.
+            names: the surface names of those indices (default wood, cloth).
+        """
+        if tuple(names) == SURFACES:   # the paper's two surfaces, as before issue 14
+            cloth = np.asarray(surface) == CLOTH
+            return (np.where(cloth, self.cloth_forward, 1.0),
+                    np.where(cloth, self.cloth_turn, 1.0))
+        table = np.array([self.speed(n) for n in names], dtype=np.float64)   # (k, 2)
+        idx = np.asarray(surface)
+        return table[idx, 0], table[idx, 1]
+
+
+#: Type names a surface may not take (the robot RAM's terminal types).
+RESERVED_NAMES: tuple[str, ...] = ("boundary", "goal")
+
+
+def _surface_name(field: str, name: Any) -> str:
+    if not isinstance(name, str) or not name.strip():
+        raise ValidationError(f"{field} must be a non-empty string, got {name!r}")
+    if name in RESERVED_NAMES:
+        raise ValidationError(f"{field} {name!r} is reserved (the robot RAM's terminal types "
+                              f"are {list(RESERVED_NAMES)})")
+    return name
+
+
+def _surface_speeds(value: Any) -> tuple[tuple[str, float, float], ...]:
+    """``RobotParams.surfaces`` checked and as a tuple of (name, forward, turn)."""
+    if isinstance(value, dict):
+        try:
+            value = tuple((k, *tuple(f)) for k, f in value.items())
+        except TypeError:
+            raise ValidationError(f"surfaces must map a name to (forward, turn), got "
+                                  f"{value!r}") from None
+    try:
+        items = tuple(value)
+    except TypeError:
+        raise ValidationError(f"surfaces must be a sequence of (name, forward, turn), got "
+                              f"{value!r}") from None
+    out: list[tuple[str, float, float]] = []
+    for i, item in enumerate(items):
+        if not isinstance(item, tuple | list) or len(item) != 3:
+            raise ValidationError(f"surfaces[{i}] must be (name, forward, turn), got {item!r}")
+        name = _surface_name(f"surfaces[{i}] name", item[0])
+        if name in SURFACES:
+            raise ValidationError(f"surfaces[{i}]: {name!r} is built in (its speed is "
+                                  f"{'1, 1' if name == 'wood' else 'cloth_forward, cloth_turn'})")
+        if name in [o[0] for o in out]:
+            raise ValidationError(f"surfaces[{i}]: duplicate surface name {name!r}")
+        fwd = v.real(f"surfaces[{i}] ({name}) forward factor", item[1], 0.0, None,
+                     low_open=True)
+        turn = v.real(f"surfaces[{i}] ({name}) turn factor", item[2], 0.0, None,
+                      low_open=True)
+        out.append((name, float(fwd), float(turn)))
+    return tuple(out)
 
 
 def integrate(poses: np.ndarray, action: int, z: np.ndarray, params: RobotParams,
-              surface_at) -> np.ndarray:
+              surface_at, surface_names: Sequence[str] = SURFACES) -> np.ndarray:
     """Move a batch of robots by one action; pure function of its inputs.
 
     The action's noise is drawn once per action (``z``) and spread evenly over
@@ -184,6 +275,8 @@ def integrate(poses: np.ndarray, action: int, z: np.ndarray, params: RobotParams
         z: (B, 4) standard normal draws (distance/angle scale, drift/jitter, slip x, slip y).
         params: the motion model.
         surface_at: function (x, y) -> int surfaces, arrays of shape (B,).
+        surface_names: the names of those surface indices (default wood, cloth; a room's
+            :attr:`Room.surface_names`); their speeds are ``params.speed(name)``.
 
     Returns:
         (B, 3) poses after the action (heading wrapped to [-pi, pi)).
@@ -194,7 +287,7 @@ def integrate(poses: np.ndarray, action: int, z: np.ndarray, params: RobotParams
         dist = params.forward_step * np.maximum(1.0 + params.forward_noise * z[:, 0], 0.0)
         drift = params.forward_drift * z[:, 1]
         for _ in range(nsub):
-            f, _ft = params.factors(surface_at(x, y))
+            f, _ft = params.factors(surface_at(x, y), surface_names)
             ds, dth = dist * f / nsub, drift * f / nsub
             mid = th + 0.5 * dth
             x = x + ds * np.cos(mid)
@@ -206,7 +299,7 @@ def integrate(poses: np.ndarray, action: int, z: np.ndarray, params: RobotParams
                  + params.turn_jitter * z[:, 1])
         slip_x, slip_y = params.turn_slip * z[:, 2], params.turn_slip * z[:, 3]
         for _ in range(nsub):
-            _f, ft = params.factors(surface_at(x, y))
+            _f, ft = params.factors(surface_at(x, y), surface_names)
             th = th + angle * ft / nsub
             x = x + slip_x * ft / nsub
             y = y + slip_y * ft / nsub
@@ -241,9 +334,20 @@ class Room:
 
     Coordinates: x to the right, y up, origin at a corner, metres; heading 0 = +x.
 
+    **k surfaces** (issue 14). The floor is wood; ``cloth`` rectangles and ``regions`` of
+    any named surface lie on it. Overlaps: the cloth rectangles are laid first, then the
+    regions in their order, each covering what lies under it (the last one wins), so a
+    ``("wood", rect)`` region cuts a hole. The room's surfaces, :attr:`surface_names`, are
+    wood, cloth, then the other region names in order of first appearance; its speeds are
+    the robot's (:meth:`RobotParams.speed`), its colours the camera's
+    (:data:`SURFACE_RGB`).
+
     Attributes:
         size: side of the square room (4 ft = 1.2192 m).
         cloth: rectangles (x0, y0, x1, y1) covered with cloth; everything else is wood.
+        regions: ``(surface name, (x0, y0, x1, y1))`` pairs laid after the cloth, e.g.
+            ``(("carpet", (0.4, 0.7, 0.9, 1.0)),)``. Names: non-empty strings other than
+            boundary and goal.
         goal: (x, y, radius) of the goal disk. A discrete cell is a goal cell when its centre
             lies in the disk; the run ends when the robot's cell is a goal cell.
         start: (x, y, heading) of the nominal start pose.
@@ -256,15 +360,25 @@ class Room:
     goal: tuple[float, float, float] = (1.0, 1.0, 0.1)
     start: tuple[float, float, float] = (0.2, 0.2, 0.0)
     start_jitter: tuple[float, float] = (0.02, math.radians(5.0))
+    regions: tuple[tuple[str, tuple[float, float, float, float]], ...] = ()
 
     def __post_init__(self) -> None:
         size = v.real("size", self.size, 0.0, None, low_open=True)
         for i, rect in enumerate(self.cloth):
-            if len(rect) != 4:
-                raise ShapeError(f"cloth[{i}] must be (x0, y0, x1, y1), got {rect!r}")
-            x0, y0, x1, y1 = (v.real(f"cloth[{i}]", c) for c in rect)
-            if not (x0 < x1 and y0 < y1):
-                raise ValidationError(f"cloth[{i}] must have x0 < x1 and y0 < y1, got {rect}")
+            _check_rect(f"cloth[{i}]", rect)
+        try:
+            regions = tuple(tuple(r) for r in self.regions)
+        except TypeError:
+            raise ValidationError(f"regions must be a sequence of (surface name, (x0, y0, x1, "
+                                  f"y1)), got {self.regions!r}") from None
+        for i, region in enumerate(regions):
+            if len(region) != 2:
+                raise ShapeError(f"regions[{i}] must be (surface name, (x0, y0, x1, y1)), got "
+                                 f"{region!r}")
+            _surface_name(f"regions[{i}] surface", region[0])
+            _check_rect(f"regions[{i}] ({region[0]})", region[1])
+        object.__setattr__(self, "regions",
+                           tuple((name, tuple(rect)) for name, rect in regions))
         gx, gy, gr = (v.real("goal", c) for c in self.goal)
         if not (0 < gx < size and 0 < gy < size and gr > 0):
             raise ValidationError(f"goal must be (x, y, radius) inside the room of size "
@@ -278,12 +392,27 @@ class Room:
         for c in self.start_jitter:
             v.real("start_jitter", c, 0.0, None)
 
+    @property
+    def surface_names(self) -> tuple[str, ...]:
+        """The room's surfaces: wood, cloth, then the other region names (first appearance);
+        :meth:`surface` returns indices into this tuple."""
+        names = list(SURFACES)
+        for name, _ in self.regions:
+            if name not in names:
+                names.append(name)
+        return tuple(names)
+
     def surface(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """The true surface (0 wood, 1 cloth) at each point; int array of x's shape."""
+        """The true surface at each point, an index into :attr:`surface_names` (0 wood,
+        1 cloth); int array of x's shape."""
         x, y = np.asarray(x, float), np.asarray(y, float)
         out = np.zeros(np.broadcast(x, y).shape, dtype=np.int64)
         for x0, y0, x1, y1 in self.cloth:
             out[(x >= x0) & (x < x1) & (y >= y0) & (y < y1)] = CLOTH
+        if self.regions:
+            names = self.surface_names
+            for name, (x0, y0, x1, y1) in self.regions:
+                out[(x >= x0) & (x < x1) & (y >= y0) & (y < y1)] = names.index(name)
         return out
 
     def inside(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -302,6 +431,18 @@ class Room:
         u = rng.uniform(-1.0, 1.0, size=3)
         x, y, h = self.start
         return np.array([x + dp * u[0], y + dp * u[1], float(_wrap(h + dh * u[2]))])
+
+
+def _check_rect(field: str, rect: Any) -> None:
+    try:
+        n = len(rect)
+    except TypeError:
+        n = -1
+    if n != 4:
+        raise ShapeError(f"{field} must be (x0, y0, x1, y1), got {rect!r}")
+    x0, y0, x1, y1 = (v.real(field, c) for c in rect)
+    if not (x0 < x1 and y0 < y1):
+        raise ValidationError(f"{field} must have x0 < x1 and y0 < y1, got {rect}")
 
 
 def default_room() -> Room:
@@ -331,16 +472,50 @@ def default_room() -> Room:
 #: Nominal RGB colours of the two surfaces under even light (light oak; grey-blue felt).
 NOMINAL_RGB = np.array([[188.0, 138.0, 88.0], [82.0, 96.0, 132.0]])
 
+#: Nominal RGB colour of each surface the camera knows by name (issue 14's k surfaces):
+#: wood and cloth as :data:`NOMINAL_RGB`, a moss-green carpet and a dark-red rubber mat.
+#: Other names need ``colours=`` in :func:`render_overhead`.
+SURFACE_RGB: dict[str, tuple[float, float, float]] = {
+    "wood": (188.0, 138.0, 88.0), "cloth": (82.0, 96.0, 132.0),
+    "carpet": (96.0, 132.0, 70.0), "rubber": (150.0, 52.0, 48.0)}
+
+
+def surface_colours(names: Sequence[str],
+                    colours: dict[str, Sequence[float]] | None = None) -> np.ndarray:
+    """(k, 3) nominal RGB of each named surface: ``colours`` first, then :data:`SURFACE_RGB`.
+
+    Raises:
+        ValidationError: a name with no colour, or a colour that is not 3 values in [0, 255].
+    """
+    table = dict(SURFACE_RGB)
+    table.update(colours or {})
+    out = np.empty((len(names), 3))
+    for i, name in enumerate(names):
+        if name not in table:
+            raise ValidationError(f"surface {name!r} has no colour: the camera knows "
+                                  f"{sorted(table)}; pass colours={{{name!r}: (R, G, B)}}")
+        rgb = np.asarray(table[name], dtype=np.float64)
+        if rgb.shape != (3,) or not np.isfinite(rgb).all() or (rgb < 0).any() or \
+                (rgb > 255).any():
+            raise ValidationError(f"the colour of {name!r} must be (R, G, B) in [0, 255], got "
+                                  f"{table[name]!r}")
+        out[i] = rgb
+    return out
+
 
 def render_overhead(room: Room, rng: np.random.Generator, *, pixels_per_metre: float = 200.0,
                     pixel_noise: float = 8.0, lighting: float = 0.3,
-                    grain: float = 0.08) -> np.ndarray:
+                    grain: float = 0.08,
+                    colours: dict[str, Sequence[float]] | None = None) -> np.ndarray:
     """An overhead camera image of the empty room.
 
     The image has realistic nuisances for a colour classifier: a lighting gradient (a lamp
     off one corner: brightness falls by up to ``lighting`` across the room, plus radial
     vignetting), wood grain (stripes of darker wood along x), cloth texture, and per-pixel
-    sensor noise of standard deviation ``pixel_noise`` (0-255 scale).
+    sensor noise of standard deviation ``pixel_noise`` (0-255 scale). Each surface has its
+    nominal colour (:func:`surface_colours`); every surface but wood has the cloth's fibre
+    noise, and surfaces other than wood and cloth also a woven pattern (a 1 cm check).
+    A room of wood and cloth only draws exactly the random numbers it drew before issue 14.
 
     Pixel (row r, column c) images the point x = (c + 0.5) / ppm, y = size - (r + 0.5) / ppm
     (row 0 is the far edge, y = size).
@@ -350,6 +525,8 @@ def render_overhead(room: Room, rng: np.random.Generator, *, pixels_per_metre: f
         rng: the generator for the noise.
         pixels_per_metre: resolution (200 px/m: 244 x 244 px for the 4 ft room).
         pixel_noise, lighting, grain: nuisance strengths.
+        colours: nominal RGB per surface name, for names beyond :data:`SURFACE_RGB` (or to
+            recolour one).
 
     Returns:
         (H, W, 3) uint8 RGB image.
@@ -360,7 +537,10 @@ def render_overhead(room: Room, rng: np.random.Generator, *, pixels_per_metre: f
     ys = room.size - (np.arange(size) + 0.5) / ppm
     X, Y = np.meshgrid(xs, ys)
     surf = room.surface(X, Y)
-    img = NOMINAL_RGB[surf].copy()
+    names = room.surface_names
+    nominal = NOMINAL_RGB if names == SURFACES and not colours else \
+        surface_colours(names, colours)
+    img = nominal[surf].copy()
     wood = surf == WOOD
     # Wood grain: planks along x with slowly varying darker stripes.
     phase = rng.uniform(0, TWO_PI, size=8)
@@ -370,6 +550,11 @@ def render_overhead(room: Room, rng: np.random.Generator, *, pixels_per_metre: f
     img[wood] *= tone[wood, None]
     # Cloth texture: fine fibre noise on top of the sensor noise.
     img[~wood] *= 1.0 + 0.05 * rng.standard_normal(((~wood).sum(), 1))
+    # Other surfaces: a woven check on top (no random draws: the default image is unchanged).
+    woven = surf > CLOTH
+    if woven.any():
+        check = np.sin(2 * np.pi * X / 0.02) * np.sin(2 * np.pi * Y / 0.02)
+        img[woven] *= 1.0 + 0.06 * check[woven, None]
     # Lighting: a lamp beyond the (size, size) corner, and vignetting about the centre.
     d_lamp = np.hypot(X - 1.3 * room.size, Y - 1.3 * room.size) / (1.8 * room.size)
     r_centre = np.hypot(X - room.size / 2, Y - room.size / 2) / (0.71 * room.size)
@@ -399,16 +584,52 @@ class ColourClassifier:
     The paper's "hand-tuned color-based classifier": the default means are set by hand
     (:data:`HAND_TUNED_MEANS`). Chromaticity divides out brightness, so the lighting
     gradient of the overhead image barely moves a pixel's class. :meth:`fit` instead
-    estimates the means from labelled pixels.
+    estimates the means from labelled pixels (e.g. :func:`surface_labels`).
+
+    k classes (issue 14): class c is the surface ``names[c]``; the robot RAM's types are
+    these names plus boundary and goal, so a type model learned with one classifier applies
+    with another by name. :meth:`hand_tuned` builds the k-class classifier of any named
+    surfaces from their nominal colours.
 
     Args:
-        means: (k, 2) class means; row c is surface c (0 wood, 1 cloth).
+        means: (k, 2) class means; row c is surface ``names[c]`` (default 0 wood, 1 cloth).
+        names: the k surface names (unique; not boundary or goal); default wood, cloth
+            (then ``means`` must have 2 rows).
+
+    Raises:
+        ValidationError / ShapeError: means not (k, 2) finite; names missing for k != 2,
+            of the wrong length, repeated or reserved.
     """
 
     means: np.ndarray = field(default_factory=lambda: HAND_TUNED_MEANS.copy())
+    names: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         self.means = v.float_array("means", self.means, (None, 2))
+        k = self.means.shape[0]
+        if self.names is None:
+            if k != 2:
+                raise ValidationError(f"means has {k} rows: give the {k} surface names "
+                                      f"(names=...)")
+            self.names = SURFACES
+        if isinstance(self.names, str):
+            raise ValidationError(f"names must be a sequence of surface names, got "
+                                  f"{self.names!r}")
+        names = tuple(_surface_name(f"names[{i}]", n) for i, n in enumerate(self.names))
+        if len(names) != k:
+            raise ValidationError(f"names has {len(names)} entries, means has {k} rows")
+        if len(set(names)) != k:
+            raise ValidationError(f"names must be unique, got {list(names)}")
+        self.names = names
+
+    @classmethod
+    def hand_tuned(cls, names: Sequence[str] = SURFACES,
+                   colours: dict[str, Sequence[float]] | None = None) -> ColourClassifier:
+        """The k-class classifier of ``names`` with means read off their nominal colours
+        (:func:`surface_colours`), rounded as :data:`HAND_TUNED_MEANS` (which it equals for
+        wood, cloth)."""
+        return cls(np.round(_chromaticity(surface_colours(tuple(names), colours)), 3),
+                   tuple(names))
 
     def predict(self, image: np.ndarray) -> np.ndarray:
         """Per-pixel class of an (H, W, 3) RGB image; (H, W) int."""
@@ -418,7 +639,8 @@ class ColourClassifier:
         return np.argmin(d, axis=-1)
 
     def fit(self, image: np.ndarray, labels: np.ndarray) -> ColourClassifier:
-        """Set the means from labelled pixels (``labels`` (H, W) int, -1 = unlabelled)."""
+        """Set the means from labelled pixels (``labels`` (H, W) int, -1 = unlabelled;
+        label c is ``names[c]``). Every class needs a labelled pixel."""
         image = _check_image(image)
         labels = v.int_array("labels", labels, image.shape[:2], -1, self.means.shape[0])
         chrom = _chromaticity(image)
@@ -426,10 +648,47 @@ class ColourClassifier:
         for c in range(means.shape[0]):
             mask = labels == c
             if not mask.any():
-                raise ValidationError(f"labels has no pixel of class {c}")
+                names = self.names or ()
+                raise ValidationError(f"labels has no pixel of class {c} ({names[c]})")
             means[c] = chrom[mask].mean(axis=0)
         self.means = means
         return self
+
+
+def surface_labels(room: Room, shape: tuple[int, int], names: Sequence[str] | None = None,
+                   margin: float = 0.0) -> np.ndarray:
+    """Pixel labels for :meth:`ColourClassifier.fit`: the true surface of each pixel.
+
+    What a person labelling a few clean patches of the room's image provides: the surface
+    under each pixel centre of an (H, W) image covering the room (row 0 is y = size), as an
+    index into ``names`` (default ``room.surface_names``); -1 (unlabelled) within ``margin``
+    metres of a change of surface.
+
+    Raises:
+        ValidationError: a surface of the room that is not in ``names``.
+    """
+    h, w = (v.positive_int("shape[0]", shape[0]), v.positive_int("shape[1]", shape[1]))
+    names = room.surface_names if names is None else tuple(names)
+    missing = [n for n in room.surface_names if n not in names]
+    if missing and any(n in _present_surfaces(room) for n in missing):
+        raise ValidationError(f"the room has surface {missing[0]!r}, which is not among the "
+                              f"names {list(names)}")
+    to_names = np.array([names.index(n) if n in names else -1 for n in room.surface_names])
+    xs = (np.arange(w) + 0.5) / w * room.size
+    ys = room.size - (np.arange(h) + 0.5) / h * room.size
+    X, Y = np.meshgrid(xs, ys)
+    surf = room.surface(X, Y)
+    labels = to_names[surf]
+    margin = v.real("margin", margin, 0.0, None)
+    if margin > 0:
+        for dx, dy in ((margin, 0), (-margin, 0), (0, margin), (0, -margin)):
+            labels = np.where(room.surface(X + dx, Y + dy) == surf, labels, -1)
+    return labels
+
+
+def _present_surfaces(room: Room) -> set[str]:
+    """The surfaces that occur in ``room`` (wood is the floor)."""
+    return {"wood"} | ({"cloth"} if room.cloth else set()) | {n for n, _ in room.regions}
 
 
 def _check_image(image: np.ndarray) -> np.ndarray:
@@ -448,7 +707,8 @@ def classify_cells(image: np.ndarray, classifier: ColourClassifier, room_size: f
     The image covers the room [0, room_size]^2 (any resolution; row 0 is y = room_size).
 
     Returns:
-        int array of the points' shape, 0 wood / 1 cloth.
+        int array of the points' shape: class indices of ``classifier`` (its ``names``;
+        0 wood / 1 cloth by default).
     """
     labels = classifier.predict(image)
     h, w = labels.shape
@@ -539,22 +799,26 @@ class OutcomeGrid:
                      for a, c, t in centre)
 
 
-def _motion_samples(params: RobotParams, n: int, seed: int) -> np.ndarray:
-    """(2, 3, n, 3) robot-frame motions per (surface, action) on a uniform surface."""
+def _motion_samples(params: RobotParams, n: int, seed: int,
+                    names: Sequence[str] = SURFACES) -> np.ndarray:
+    """(k, 3, n, 3) robot-frame motions per (surface, action) on a uniform surface.
+
+    The surfaces draw in the order of ``names``, so wood and cloth (first) get the same
+    motions whatever surfaces follow them."""
     rng = np.random.default_rng(np.random.SeedSequence(seed))
-    out = np.empty((2, 3, n, 3))
+    out = np.empty((len(names), 3, n, 3))
     start = np.zeros((n, 3))
-    for c in (WOOD, CLOTH):
+    for c in range(len(names)):
         for a in range(3):
             z = rng.standard_normal((n, 4))
-            end = integrate(start, a, z, params, lambda x, y, c=c: np.full(x.shape, c))
+            end = integrate(start, a, z, params, lambda x, y, c=c: np.full(x.shape, c), names)
             out[c, a] = robot_frame_motion(start, end)
     return out
 
 
 def _build_outcomes(samples: np.ndarray, min_prob: float) -> tuple[OutcomeGrid, np.ndarray]:
     """Keep the grid bins with probability >= ``min_prob`` for some (surface, action);
-    return the grid and t (2, 3, l) with the dropped mass moved to the nearest kept bin."""
+    return the grid and t (k, 3, l) with the dropped mass moved to the nearest kept bin."""
     k, m, n, _ = samples.shape
     cells = OutcomeGrid.grid_index(samples)                       # (k, m, n, 3)
     uniq, inverse = np.unique(cells.reshape(-1, 3), axis=0, return_inverse=True)
@@ -616,21 +880,32 @@ class SimulatedRobot:
 
     Args:
         room: the room (default :func:`default_room`).
-        params: the motion model (default :class:`RobotParams`).
+        params: the motion model (default :class:`RobotParams`); it needs a speed for
+            every surface of the room.
         camera_seed: seed of the overhead image's noise (the image is taken once).
+        colours: nominal RGB of surfaces beyond :data:`SURFACE_RGB` (see
+            :func:`render_overhead`).
+
+    Raises:
+        ValidationError: a surface of the room without a speed or a colour.
     """
 
     def __init__(self, room: Room | None = None, params: RobotParams | None = None,
-                 camera_seed: int = 0) -> None:
+                 camera_seed: int = 0,
+                 colours: dict[str, Sequence[float]] | None = None) -> None:
         self.room = default_room() if room is None else room
         self.params = RobotParams() if params is None else params
         self.camera_seed = camera_seed
+        self.colours = colours
+        for name in self.room.surface_names:
+            self.params.speed(name)
+        surface_colours(self.room.surface_names, colours)
         self.pose_: np.ndarray | None = None
 
     def camera_image(self) -> np.ndarray:
         """The rendered overhead image (deterministic given ``camera_seed``)."""
         return render_overhead(self.room, np.random.default_rng(
-            np.random.SeedSequence(self.camera_seed)))
+            np.random.SeedSequence(self.camera_seed)), colours=self.colours)
 
     def reset(self, rng: np.random.Generator) -> np.ndarray:
         """A jittered start pose (three uniform draws from ``rng``)."""
@@ -643,7 +918,7 @@ class SimulatedRobot:
             raise StateError("SimulatedRobot.execute called before reset")
         z = rng.standard_normal((1, 4))
         self.pose_ = integrate(self.pose_[None, :], action, z, self.params,
-                               self.room.surface)[0]
+                               self.room.surface, self.room.surface_names)[0]
         return self.pose_.copy()
 
 
@@ -692,7 +967,11 @@ class RobotNavigationEnv(gym.Env):
         backend: a :class:`RobotBackend` (default: a :class:`SimulatedRobot`).
         camera_image: optional (H, W, 3) RGB overhead image to classify instead of the
             backend's.
-        classifier: the colour classifier (default: hand-tuned :class:`ColourClassifier`).
+        classifier: the colour classifier (default: hand-tuned, ``ColourClassifier()``
+            for a room of wood and cloth, ``ColourClassifier.hand_tuned(room.surface_names)``
+            for a room of k surfaces). Its class names, plus boundary and goal, are the
+            RAM's types (:attr:`type_names`); every surface that occurs in the room must be
+            among them, and every one needs a speed in ``params``.
         max_steps: truncation limit (default 1000).
         model_samples: Monte Carlo motions per (surface, action) for the true t (20000).
         model_seed: seed of that Monte Carlo estimate (0).
@@ -702,8 +981,15 @@ class RobotNavigationEnv(gym.Env):
             own cell or heading bin (rejected by default: eta would then say "no motion").
         render_mode: ``None`` or ``"rgb_array"``.
 
+    Attributes:
+        surface_names: the classifier's surfaces (the live types, in type order).
+        type_names: ``surface_names`` + (boundary, goal): the RAM's types.
+        boundary_type, goal_type: the terminal types' indices (2 and 3 for wood and cloth).
+
     Raises:
-        ValidationError: a bad resolution, or a too coarse one without ``allow_coarse``.
+        ValidationError: a bad resolution, or a too coarse one without ``allow_coarse``; a
+            surface of the room that the classifier does not know; a classifier surface
+            without a speed.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -729,7 +1015,22 @@ class RobotNavigationEnv(gym.Env):
         self.room = backend.room
         self.params = getattr(backend, "params", params if params is not None
                               else RobotParams())
-        self.classifier = ColourClassifier() if classifier is None else classifier
+        if classifier is None:
+            names = self.room.surface_names
+            classifier = (ColourClassifier() if names == SURFACES else
+                          ColourClassifier.hand_tuned(names, getattr(backend, "colours", None)))
+        self.classifier = classifier
+        self.surface_names: tuple[str, ...] = tuple(classifier.names or SURFACES)
+        unknown = sorted(_present_surfaces(self.room) - set(self.surface_names))
+        if unknown:
+            raise ValidationError(f"the room has surface {unknown[0]!r}, which the colour "
+                                  f"classifier does not know (its classes: "
+                                  f"{list(self.surface_names)})")
+        for name in self.surface_names:
+            self.params.speed(name)
+        k_s = len(self.surface_names)
+        self.type_names: tuple[str, ...] = self.surface_names + RESERVED_NAMES
+        self.boundary_type, self.goal_type = k_s, k_s + 1
         self.max_steps = v.positive_int("max_steps", max_steps)
         self.model_samples = v.positive_int("model_samples", model_samples)
         self.model_seed = model_seed
@@ -773,16 +1074,19 @@ class RobotNavigationEnv(gym.Env):
     def _check_resolution(self) -> None:
         p = self.params
         half_diag = 0.5 * math.hypot(*self.cell_size)
-        slow_step = p.forward_step * min(p.cloth_forward, 1.0)
-        slow_turn = p.turn_step * min(p.cloth_turn, 1.0)
+        speeds = {n: p.speed(n) for n in self.surface_names}
+        slow_f = min(speeds, key=lambda n: (speeds[n][0], n != "cloth"))
+        slow_t = min(speeds, key=lambda n: (speeds[n][1], n != "cloth"))
+        slow_step = p.forward_step * min(speeds[slow_f][0], 1.0)
+        slow_turn = p.turn_step * min(speeds[slow_t][1], 1.0)
         if slow_step <= half_diag:
             raise ValidationError(
-                f"resolution {self.resolution} is too coarse: a forward step on cloth "
+                f"resolution {self.resolution} is too coarse: a forward step on {slow_f} "
                 f"({slow_step * 100:.1f} cm) can stay inside its cell (half diagonal "
                 f"{half_diag * 100:.1f} cm); use finer cells or allow_coarse=True")
         if slow_turn <= 0.5 * self.heading_bin:
             raise ValidationError(
-                f"resolution {self.resolution} is too coarse: a turn on cloth "
+                f"resolution {self.resolution} is too coarse: a turn on {slow_t} "
                 f"({math.degrees(slow_turn):.1f} deg) can stay inside its heading bin "
                 f"({math.degrees(self.heading_bin):.1f} deg); use more heading bins or "
                 f"allow_coarse=True")
@@ -810,7 +1114,8 @@ class RobotNavigationEnv(gym.Env):
 
     # -- the model -------------------------------------------------------------------------
     def _build_model(self) -> None:
-        samples = _motion_samples(self.params, self.model_samples, self.model_seed)
+        samples = _motion_samples(self.params, self.model_samples, self.model_seed,
+                                  self.surface_names)
         self.outcomes, t_surface = _build_outcomes(samples, self.min_outcome_prob)
         l = self.outcomes.n
         nx, ny, nh = self.resolution
@@ -818,7 +1123,7 @@ class RobotNavigationEnv(gym.Env):
         ij = cells // nh
         surf = self.surface_map.reshape(-1)[ij]
         goal = self.goal_cells.reshape(-1)[ij]
-        kappa = np.concatenate([np.where(goal, GOAL, surf), [BOUNDARY]])
+        kappa = np.concatenate([np.where(goal, self.goal_type, surf), [self.boundary_type]])
         pose = self.state_pose(cells)                                    # (n_cells, 3)
         mo = self.outcomes.motion                                        # (l, 3)
         c, s = np.cos(pose[:, 2:3]), np.sin(pose[:, 2:3])
@@ -827,18 +1132,19 @@ class RobotNavigationEnv(gym.Env):
                         pose[:, 2:3] + mo[:, 2]], axis=-1)               # (n_cells, l, 3)
         eta = self.discretize(nxt)
         eta = np.concatenate([eta, np.full((1, l), self.boundary_state)])
-        terminal_rows = kappa >= BOUNDARY
+        terminal_rows = kappa >= self.boundary_type
         eta[terminal_rows] = np.arange(self.n_states)[terminal_rows, None]
-        t = np.zeros((4, 3, l))
-        t[:2] = t_surface
-        t[2:, :, 0] = 1.0                                                # never used
-        reward = np.array([[STEP_REWARD] * 3, [STEP_REWARD] * 3, [BOUNDARY_REWARD] * 3,
-                           [GOAL_REWARD] * 3])
+        k_s = len(self.surface_names)
+        t = np.zeros((k_s + 2, 3, l))
+        t[:k_s] = t_surface
+        t[k_s:, :, 0] = 1.0                                              # never used
+        reward = np.array([[STEP_REWARD] * 3] * k_s + [[BOUNDARY_REWARD] * 3,
+                                                         [GOAL_REWARD] * 3])
         self._ram = RAM(kappa=kappa, t=t, eta=eta, reward=reward,
                         # RAM.__post_init__ validates any bool sequence into the array field
-                        terminal=[False, False, True, True],  # type: ignore[arg-type]  # list
+                        terminal=[False] * k_s + [True, True],  # type: ignore[arg-type]
                         action_names=ACTIONS,
-                        type_names=TYPES, outcome_names=self.outcomes.names())
+                        type_names=self.type_names, outcome_names=self.outcomes.names())
 
     @property
     def ram(self) -> RAM:
@@ -951,9 +1257,9 @@ class RobotNavigationEnv(gym.Env):
         self._steps += 1
         kind = int(self.ram.kappa[self._state])
         reward = STEP_REWARD
-        terminated = kind in (BOUNDARY, GOAL)
+        terminated = kind in (self.boundary_type, self.goal_type)
         if terminated:
-            reward += BOUNDARY_REWARD if kind == BOUNDARY else GOAL_REWARD
+            reward += BOUNDARY_REWARD if kind == self.boundary_type else GOAL_REWARD
         truncated = (not terminated) and self._steps >= self.max_steps
         info = self._info()
         info["outcome"] = int(self.outcomes.index(motion))
@@ -961,7 +1267,7 @@ class RobotNavigationEnv(gym.Env):
         if terminated or truncated:
             self._done = True
             info["episode_outcome"] = ("truncated" if truncated else
-                                       "boundary" if kind == BOUNDARY else "goal")
+                                       "boundary" if kind == self.boundary_type else "goal")
         return self._state, float(reward), bool(terminated), bool(truncated), info
 
     def _info(self) -> dict[str, Any]:
@@ -969,8 +1275,9 @@ class RobotNavigationEnv(gym.Env):
         x, y = self._pose[0], self._pose[1]
         inside = bool(self.room.inside(x, y))
         return {"pose": self._pose.copy(),
-                "surface": SURFACES[int(self.room.surface(x, y))] if inside else "outside",
-                "cell_type": TYPES[int(self.ram.kappa[self._state])]}
+                "surface": (self.room.surface_names[int(self.room.surface(x, y))] if inside
+                            else "outside"),
+                "cell_type": self.type_names[int(self.ram.kappa[self._state])]}
 
     @property
     def trajectory(self) -> np.ndarray:
@@ -1041,7 +1348,8 @@ def discretization_error(env: RobotNavigationEnv, *, n_pairs: int = 300,
             u = rng.uniform(-0.5, 0.5, size=(samples, 3))
             poses += u * np.array([env.cell_size[0], env.cell_size[1], env.heading_bin])
         z = rng.standard_normal((samples, 4))
-        nxt = env.discretize(integrate(poses, int(a), z, env.params, env.room.surface))
+        nxt = env.discretize(integrate(poses, int(a), z, env.params, env.room.surface,
+                                       env.room.surface_names))
         row = mdp.P[int(s) * ram.n_actions + int(a)]
         model = dict(zip(row.indices.tolist(), row.data.tolist(), strict=True))
         tv[p] = _tv(nxt, model, samples)
