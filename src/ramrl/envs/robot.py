@@ -487,7 +487,7 @@ def surface_colours(names: Sequence[str],
     Raises:
         ValidationError: a name with no colour, or a colour that is not 3 values in [0, 255].
     """
-    table = dict(SURFACE_RGB)
+    table: dict[str, Sequence[float]] = dict(SURFACE_RGB)
     table.update(colours or {})
     out = np.empty((len(names), 3))
     for i, name in enumerate(names):

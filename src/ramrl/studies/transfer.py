@@ -21,7 +21,8 @@ Parts (each a row group of ``episodes.parquet``, column ``part``):
 
 False alarms are the re-learned pairs of the prior agents in ``seen`` and ``unseen``
 (unchanged dynamics), with Clopper-Pearson intervals over seeds (scipy.stats).
-Not yet done: the robot part (k surfaces); see docs/transfer.md.
+* ``robot-learn``, ``robot-moved``, ``robot-new``: the robot (k surfaces), in
+  :mod:`ramrl.studies._transfer_robot` (its own sizes; ``robot_prior.npz``).
 """
 
 from __future__ import annotations
@@ -283,7 +284,8 @@ def summary_markdown(s: dict[str, Any]) -> str:
             lines.append(f"| {TARGETS['false_alarms']} ({part}) | {fa['k']} of {fa['n']} "
                          f"seeds with a false alarm (95% CI [{lo:.3f}, {hi:.3f}]) | "
                          f"{'met' if hi <= 0.01 else 'not shown (CI upper end > 1%)'} |")
-    lines += ["", "The robot part (k surfaces) is not implemented yet.", ""]
+    from ramrl.studies._transfer_robot import robot_markdown
+    lines += ["", robot_markdown(s.get("robot", {}))]
     if "seconds_this_call" in s:
         lines.append(f"Wall time of this call: {s['seconds_this_call']:.0f} s.")
     ch = s.get("parts", {}).get("changed")
@@ -304,7 +306,8 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
 
     ``quick`` (CI): 2 seeds x 3 runs per part after 30 learning runs: seconds. The
     default: 50 seeds x 30 runs per part after 500 learning runs (see docs/transfer.md
-    for its wall time). Not resumable: a call recomputes everything.
+    for its wall time). Not resumable: a call recomputes everything. The robot parts have
+    their own sizes (:func:`ramrl.studies._transfer_robot.robot_preset`).
 
     Returns:
         ``{"summary": dict, "files": [...], "seconds": float}``.
@@ -321,7 +324,7 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     root = np.random.SeedSequence(root_seed)
-    learn_ss, seen_ss, unseen_ss, ch_ss = root.spawn(4)
+    learn_ss, seen_ss, unseen_ss, ch_ss, robot_ss = root.spawn(5)
     prior, learn_table = _learn(preset["learn_runs"], learn_ss)
     prior.save(out / "prior.npz")
     seen = _seen_patterns(prior)
@@ -334,15 +337,19 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
             r, info = _transfer_unit(part, i, preset["runs"], prior, allowed, slip, unit_ss)
             rows += r
             infos.append(info)
+    from ramrl.studies import _transfer_robot as robot
+    r_rows, r_infos, r_files = robot.run_robot_parts(out, robot.robot_preset(quick), robot_ss)
+    rows, infos = rows + r_rows, infos + r_infos
     table = pd.DataFrame(rows)
     summary = summarize(table, infos, prior, seen)
+    summary["robot"] = robot.summarize_robot(table, infos)
     summary["config"] = {"study": "transfer", "root_seed": root_seed, **preset}
     summary["units"] = infos
     buf = io.BytesIO()
     table.to_parquet(buf, index=False)
     atomic_write_bytes(out / "episodes.parquet", buf.getvalue())
     atomic_write_bytes(out / "episodes.csv", table.to_csv(index=False).encode())
-    files = [str(out / "episodes.parquet"), str(out / "prior.npz")]
+    files = [str(out / "episodes.parquet"), str(out / "prior.npz"), *r_files]
     seen_rows = table[table.part == "seen"].copy()
     if not seen_rows.empty:
         vs = {(i["part"], i["seed"]): i["v_star"] for i in infos}
