@@ -34,7 +34,8 @@ do (the paper's footnote on observable outcomes), and reported in ``info["outcom
 
 The true t is estimated by Monte Carlo at construction (``model_samples`` motions per
 (surface, action) from a fixed ``model_seed``) from the same integrator the simulator steps
-with. The discretized environment is *not* exactly this RAM: where a robot sits inside its
+with; the outcome bins are those of every surface the motion model knows
+(``RobotParams.surface_names``), so rooms with the same motion model share their outcomes. The discretized environment is *not* exactly this RAM: where a robot sits inside its
 cell, and a surface change in mid-step, change the next cell. :func:`discretization_error`
 measures by how much (total-variation distance per (state, action)); docs/robot.md reports it.
 """
@@ -473,11 +474,11 @@ def default_room() -> Room:
 NOMINAL_RGB = np.array([[188.0, 138.0, 88.0], [82.0, 96.0, 132.0]])
 
 #: Nominal RGB colour of each surface the camera knows by name (issue 14's k surfaces):
-#: wood and cloth as :data:`NOMINAL_RGB`, a moss-green carpet and a dark-red rubber mat.
+#: wood and cloth as :data:`NOMINAL_RGB`, a moss-green carpet and a red rubber mat.
 #: Other names need ``colours=`` in :func:`render_overhead`.
 SURFACE_RGB: dict[str, tuple[float, float, float]] = {
     "wood": (188.0, 138.0, 88.0), "cloth": (82.0, 96.0, 132.0),
-    "carpet": (96.0, 132.0, 70.0), "rubber": (150.0, 52.0, 48.0)}
+    "carpet": (96.0, 132.0, 70.0), "rubber": (190.0, 60.0, 60.0)}
 
 
 def surface_colours(names: Sequence[str],
@@ -1114,9 +1115,13 @@ class RobotNavigationEnv(gym.Env):
 
     # -- the model -------------------------------------------------------------------------
     def _build_model(self) -> None:
-        samples = _motion_samples(self.params, self.model_samples, self.model_seed,
-                                  self.surface_names)
-        self.outcomes, t_surface = _build_outcomes(samples, self.min_outcome_prob)
+        # The outcomes come from every surface the robot knows (params.surface_names), not
+        # only the room's: rooms with the same RobotParams share one outcome set, so a type
+        # model learned in one applies in another (issue 14).
+        known = self.params.surface_names
+        samples = _motion_samples(self.params, self.model_samples, self.model_seed, known)
+        self.outcomes, t_known = _build_outcomes(samples, self.min_outcome_prob)
+        t_surface = t_known[[known.index(n) for n in self.surface_names]]
         l = self.outcomes.n
         nx, ny, nh = self.resolution
         cells = np.arange(self.n_cells)
