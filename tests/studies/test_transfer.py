@@ -13,10 +13,14 @@ def test_quick_run_writes_tables_and_summary(tmp_path) -> None:
     s = result["summary"]
     assert s["parts"]["seen"]["prior_unknown_pairs_at_step_1"]["max"] == 0
     table = pd.read_parquet(tmp_path / "episodes.parquet")
-    assert set(table.part) == {"learn", "seen", "unseen", "changed"}
+    assert set(table.part) == {"learn", "seen", "unseen", "changed", "robot-learn",
+                               "robot-moved", "robot-new"}
     assert TypeModel.load(tmp_path / "prior.npz").z.sum() > 0
     text = (tmp_path / "summary.md").read_text()
-    assert "| target | ours | met |" in text and "robot part" in text
+    assert "| target | ours | met |" in text and "## The robot (k surfaces)" in text
+    assert "| paper/issue target | ours | met |" in text
+    assert TypeModel.load(tmp_path / "robot_prior.npz").type_names == ("wood", "cloth")
+    assert s["robot"]["robot-moved"]["seeds"] == 1
 
 
 def test_clopper_pearson() -> None:

@@ -11,8 +11,10 @@ go forward each run for 500 ms, followed by a 250 ms pause. Reaching the goal en
 This module has four parts, each replaceable on its own:
 
 * **the motion model** (:class:`RobotParams`, :func:`integrate`): continuous pose, per-surface
-  speed (cloth 0.75x wood for both forward motion and turning), seeded actuation noise;
-* **the room** (:class:`Room`): its square boundary, the cloth rectangles, the goal disk and
+  speed (cloth 0.75x wood for both forward motion and turning; further named surfaces with
+  their own factors, ``RobotParams.surfaces``), seeded actuation noise;
+* **the room** (:class:`Room`): its square boundary, the cloth rectangles and regions of
+  any named surface (``Room.regions``, laid in order on the wood floor), the goal disk and
   the start pose "roughly the same place" each run (small seeded jitter);
 * **perception** (:func:`render_overhead`, :class:`ColourClassifier`,
   :func:`classify_cells`): an overhead RGB image with colour noise and a lighting gradient,
@@ -24,7 +26,9 @@ This module has four parts, each replaceable on its own:
   can replace :class:`SimulatedRobot` (docs/robot.md, "A real robot").
 
 **RAM structure** (PAPER-NOTES "The robot"; our reading). Types: wood, cloth (the surface
-under the cell centre, as the classifier sees it) and the terminal types boundary and goal.
+under the cell centre, as the classifier sees it) and the terminal types boundary and goal;
+with k surfaces (issue 14), the classifier's k surface names, then boundary and goal, so a
+type model learned in one room applies in another by name.
 Outcomes: the robot's motion relative to its own pose -- displacement along and across its
 heading and the heading change -- binned on a fixed grid (:data:`OUTCOME_BINS`); only the
 bins that the noise model can produce are kept. eta(s, o) applies outcome o (its mean motion)
@@ -35,7 +39,8 @@ do (the paper's footnote on observable outcomes), and reported in ``info["outcom
 The true t is estimated by Monte Carlo at construction (``model_samples`` motions per
 (surface, action) from a fixed ``model_seed``) from the same integrator the simulator steps
 with; the outcome bins are those of every surface the motion model knows
-(``RobotParams.surface_names``), so rooms with the same motion model share their outcomes. The discretized environment is *not* exactly this RAM: where a robot sits inside its
+(``RobotParams.surface_names``), so rooms with the same motion model share their outcomes.
+The discretized environment is *not* exactly this RAM: where a robot sits inside its
 cell, and a surface change in mid-step, change the next cell. :func:`discretization_error`
 measures by how much (total-variation distance per (state, action)); docs/robot.md reports it.
 """

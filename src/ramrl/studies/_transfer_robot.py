@@ -330,11 +330,12 @@ def robot_markdown(r: dict[str, Any]) -> str:
             a = p.get(variant)
             if not a:
                 continue
+            bad = a["improper_after_run_1"]
             lines.append(
                 f"| {part} | {variant} | {p['seeds']} | {p['v_star']:.3f} | "
                 f"{_f(a['value_after_run_1_over_v_star_min'])}, "
                 f"{_f(a['value_after_run_1_over_v_star_median'])}"
-                f"{'' if not a['improper_after_run_1'] else ' (' + str(a['improper_after_run_1']) + ' improper)'}"
+                f"{f' ({bad} improper)' if bad else ''}"
                 f" | {a['at_least_95_after_run_1']} | {a['steps_run_1_mean']:.1f} | "
                 f"{a['cumulative_reward_mean']:.2f} |")
     mv, nw = r["robot-moved"], r["robot-new"]
