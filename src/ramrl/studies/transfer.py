@@ -383,8 +383,8 @@ def command(out: str, quick: bool, seeds: int | None, runs: int | None,
     """Transfer (issue 14): a marble-maze prior on generated mazes, and changed dynamics.
 
     Writes episodes.parquet/csv, prior.npz (the type model file), transfer-seen*.png/svg,
-    summary.md/json. The default run takes 2 to 5 minutes on one core
-    (docs/transfer.md states the measured wall time); --quick takes seconds.
+    summary.md/json. The default run takes 2 to 5 minutes on one core plus the robot
+    parts' 10 to 25 (docs/transfer.md states the measured wall times); --quick takes seconds.
     """
     result = reproduce_transfer(out, quick=quick, seeds=seeds, runs=runs,
                                 learn_runs=learn_runs, root_seed=root_seed)
