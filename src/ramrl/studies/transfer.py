@@ -19,19 +19,28 @@ Parts (each a row group of ``episodes.parquet``, column ``part``):
 * ``changed``: the ``seen`` family with the slip of every type raised from 0.1 to 0.3
   (every type name changed): detection delay in samples of the changed pairs.
 
+* ``robot-learn``, ``robot-moved``, ``robot-new``: the robot (k surfaces), in
+  :mod:`ramrl.studies._transfer_robot`: a prior learned in the default room
+  (``robot_prior.npz``), carried to a room with the cloth moved and to one with a third
+  surface. Their sizes are their own (:func:`~ramrl.studies._transfer_robot.robot_preset`,
+  the ``robot`` entry of the preset); ``seeds``, ``runs``, ``learn_runs``, the given prior
+  and its weight are the grid parts'.
+
 False alarms are the re-learned pairs of the prior agents in ``seen`` and ``unseen``
 (unchanged dynamics), with Clopper-Pearson intervals over seeds (scipy.stats).
-Not yet done: the robot part (k surfaces); see docs/transfer.md.
 
-**Units and resuming.** Each part is a set of :class:`TransferUnit` (one layout: its
-learners and runs; ``learn`` is one unit), stored as ``units/<name>.json`` (the unit's
-numbers, with the content sha256 of the prior it used) and then ``units/<name>.parquet``
-(its rows; written last, its presence marks the unit finished). Rerunning the same command
-resumes: finished units are read back, not recomputed, and the tables equal those of an
-uninterrupted run (every unit's rows depend only on its own seeds). ``config.json`` holds
-the parameters (and the prior's path and sha256 when given with ``--prior``): a rerun with
-other parameters or another prior is refused; ``--fresh`` moves the old folder aside. A
-new part is one entry of :data:`PARTS` (its seed index and its unit function).
+**Units and resuming.** Each part is a set of :class:`TransferUnit` (one layout or robot
+seed: its learners and runs); each prior is learned by one unit of :data:`LEARN_PARTS`
+(``learn``, ``robot-learn``), which writes its type model file (``prior.npz``,
+``robot_prior.npz``) before its rows. A unit is stored as ``units/<name>.json`` (the
+unit's numbers, with the content sha256 of the prior it used or made) and then
+``units/<name>.parquet`` (its rows; written last, its presence marks the unit finished).
+Rerunning the same command resumes: finished units are read back, not recomputed, and the
+tables equal those of an uninterrupted run (every unit's rows depend only on its own seeds
+and its prior). ``config.json`` holds the parameters (the robot's sizes too, and the
+prior's path and sha256 when given with ``--prior``): a rerun with other parameters or
+another prior is refused; ``--fresh`` moves the old folder aside. A new part is one entry
+of :data:`PARTS` (its seed index, its unit function and the learn part of its prior).
 """
 
 from __future__ import annotations
@@ -61,9 +70,11 @@ from ramrl._click import (
 )
 from ramrl._json import jsonable
 from ramrl.errors import CheckpointError, ResultsError
+from ramrl.studies import _transfer_robot as robot
 
-__all__ = ["PARTS", "TARGETS", "Part", "TransferUnit", "clopper_pearson", "command",
-           "reproduce_transfer", "summary_markdown", "transfer_units"]
+__all__ = ["LEARN_PARTS", "PARTS", "TARGETS", "LearnPart", "Part", "TransferUnit",
+           "clopper_pearson", "command", "reproduce_transfer", "summary_markdown",
+           "transfer_units"]
 
 #: The issue's targets, printed beside our numbers.
 TARGETS: dict[str, str] = {
@@ -194,8 +205,8 @@ def _transfer_unit(part: str, seed: int, runs: int, prior: Any, allowed: list[st
 
 @dataclass(frozen=True)
 class TransferUnit:
-    """One unit: the prior's learning (``part = "learn"``), or one layout of a part of
-    :data:`PARTS` with its learners and runs."""
+    """One unit: a prior's learning (``part`` one of :data:`LEARN_PARTS`), or one layout
+    (robot: one seed) of a part of :data:`PARTS` with its learners and runs."""
 
     part: str
     seed: int
@@ -209,20 +220,30 @@ class TransferUnit:
         return f"{self.part}-r{self.runs}-s{self.seed:03d}"
 
     def seed_sequence(self) -> np.random.SeedSequence:
-        """``SeedSequence(root_seed)``'s child of the part (:attr:`Part.index`; learn: 0),
-        then its child ``seed``: a unit's streams depend on nothing else."""
-        if self.part == "learn":
-            return np.random.SeedSequence(self.root_seed, spawn_key=(0,))
-        return np.random.SeedSequence(self.root_seed,
-                                      spawn_key=(PARTS[self.part].index, self.seed))
+        """``SeedSequence(root_seed)``'s child of the part (:attr:`Part.index`, a path of
+        children for the robot's), then its child ``seed``; a learn unit's is
+        :attr:`LearnPart.key` itself. A unit's streams depend on nothing else."""
+        if self.part in LEARN_PARTS:
+            return np.random.SeedSequence(self.root_seed,
+                                          spawn_key=LEARN_PARTS[self.part].key)
+        index = PARTS[self.part].index
+        key = (index,) if isinstance(index, int) else tuple(index)
+        return np.random.SeedSequence(self.root_seed, spawn_key=(*key, self.seed))
 
 
 @dataclass(frozen=True)
 class Context:
-    """What the units of every part share: the prior and the patterns it has seen."""
+    """What the units of every part share: the priors (learn part -> type model), the
+    patterns the maze prior has seen, and the run's preset (the robot's sizes)."""
 
-    prior: Any
+    priors: dict[str, Any]
     seen: list[str] = field(default_factory=list)
+    preset: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def prior(self) -> Any:
+        """The maze prior (learned by ``learn`` or given with ``--prior``)."""
+        return self.priors["learn"]
 
 
 @dataclass(frozen=True)
@@ -230,16 +251,44 @@ class Part:
     """One kind of unit.
 
     Attributes:
-        index: its child of the root seed (fixed once results exist: it sets the seeds).
+        index: its child of the root seed, or a path of children (``(4, 1)``: child 1 of
+            child 4); fixed once results exist: it sets the seeds.
         run: ``run(unit, context) -> (rows, info)``: the unit's rows (one per run and
             learner, the columns of ``episodes.parquet``) and its JSON-able numbers for the
             summary.
         count: the preset key giving its number of units (``"seeds"``).
+        prior: the :data:`LEARN_PARTS` entry whose type model its prior agents start from.
+        sizes: the preset entry holding its ``count`` and ``runs`` (``"robot"``:
+            :func:`~ramrl.studies._transfer_robot.robot_preset`), or None for the preset
+            itself (the grid parts).
     """
 
-    index: int
+    index: int | tuple[int, ...]
     run: Callable[[TransferUnit, Context], tuple[list[dict], dict]]
     count: str = "seeds"
+    prior: str = "learn"
+    sizes: str | None = None
+
+
+@dataclass(frozen=True)
+class LearnPart:
+    """A part of one unit that learns a prior, written as a type model file before the
+    unit's rows.
+
+    Attributes:
+        key: its seeds: ``SeedSequence(root_seed, spawn_key=key)`` (fixed once results
+            exist).
+        file: the type model file it writes in the results folder.
+        run: ``run(unit, preset) -> (model, rows, info)``: the learned
+            :class:`~ramrl.agents.type_model.TypeModel`, the unit's rows and its JSON-able
+            numbers.
+        sizes: the preset entry holding its ``learn_runs`` (None: the preset itself).
+    """
+
+    key: tuple[int, ...]
+    file: str
+    run: Callable[[TransferUnit, dict[str, Any]], tuple[Any, list[dict], dict]]
+    sizes: str | None = None
 
 
 def _maze_part(unit: TransferUnit, ctx: Context, *, restrict: bool,
@@ -249,22 +298,60 @@ def _maze_part(unit: TransferUnit, ctx: Context, *, restrict: bool,
                           unit.prior_weight)
 
 
-#: The parts after ``learn``, in the order of the tables: name -> :class:`Part`.
+def _robot_part(unit: TransferUnit, ctx: Context) -> tuple[list[dict], dict]:
+    sizes = {**ctx.preset["robot"], "runs": unit.runs}
+    return robot.robot_unit(unit.part, unit.seed, sizes, ctx.priors["robot-learn"],
+                            unit.seed_sequence(), unit.prior_weight)
+
+
+def _maze_learn(unit: TransferUnit, preset: dict[str, Any]) -> tuple[Any, list[dict], dict]:
+    model, table = _learn(unit.runs, unit.seed_sequence())
+    return model, table.to_dict("records"), {"part": "learn"}
+
+
+def _robot_learn(unit: TransferUnit, preset: dict[str, Any]) -> tuple[Any, list[dict], dict]:
+    return robot.learn_robot_prior({**preset["robot"], "learn_runs": unit.runs},
+                                   unit.seed_sequence())
+
+
+#: The units that learn a prior: name -> :class:`LearnPart`. Each comes just before the
+#: first part of :data:`PARTS` that uses its prior. ``--prior FILE`` replaces ``learn``
+#: only: a maze type model does not apply to the robot, whose prior is still learned.
+LEARN_PARTS: dict[str, LearnPart] = {
+    "learn": LearnPart((0,), "prior.npz", _maze_learn),
+    "robot-learn": LearnPart((4, 0), "robot_prior.npz", _robot_learn, sizes="robot"),
+}
+
+#: The parts, in the order of the tables: name -> :class:`Part`. The robot's seeds are
+#: the root's child 4 (the first four children are the grid's), then 1 or 2 (0: learn).
 PARTS: dict[str, Part] = {
     "seen": Part(1, partial(_maze_part, restrict=True, slip=0.1)),
     "unseen": Part(2, partial(_maze_part, restrict=False, slip=0.1)),
     "changed": Part(3, partial(_maze_part, restrict=True, slip=0.3)),
+    "robot-moved": Part((4, 1), _robot_part, prior="robot-learn", sizes="robot"),
+    "robot-new": Part((4, 2), _robot_part, prior="robot-learn", sizes="robot"),
 }
 
 
 def transfer_units(preset: dict[str, Any], root_seed: int, *, learn: bool = True,
                    prior_weight: float = 1.0) -> list[TransferUnit]:
-    """Every unit of a run with ``preset`` (``runs``, ``learn_runs``, ``seeds``): ``learn``
-    first (unless the prior is given), then each part of :data:`PARTS` in order."""
-    units = [TransferUnit("learn", 0, preset["learn_runs"], root_seed)] if learn else []
+    """Every unit of a run with ``preset`` (``runs``, ``learn_runs``, ``seeds`` of the grid
+    parts, and ``robot``: :func:`~ramrl.studies._transfer_robot.robot_preset`), in the
+    order of the tables: each part of :data:`PARTS`, the unit learning its prior just
+    before the first part that uses it. ``learn=False`` (the maze prior is given) leaves
+    out ``learn``; ``prior_weight`` is the maze prior's (the robot's prior has weight 1)."""
+    units: list[TransferUnit] = []
+    learned: set[str] = set() if learn else {"learn"}
     for part, spec in PARTS.items():
-        units += [TransferUnit(part, i, preset["runs"], root_seed, prior_weight)
-                  for i in range(int(preset[spec.count]))]
+        if spec.prior not in learned:
+            lp = LEARN_PARTS[spec.prior]
+            lsizes = preset if lp.sizes is None else preset[lp.sizes]
+            units.append(TransferUnit(spec.prior, 0, int(lsizes["learn_runs"]), root_seed))
+            learned.add(spec.prior)
+        sizes = preset if spec.sizes is None else preset[spec.sizes]
+        weight = prior_weight if spec.prior == "learn" else 1.0
+        units += [TransferUnit(part, i, int(sizes["runs"]), root_seed, weight)
+                  for i in range(int(sizes[spec.count]))]
     return units
 
 
@@ -304,30 +391,34 @@ def _read_unit(units_dir: Path, unit: TransferUnit,
     return frame, info
 
 
-def _learned_prior(out: Path, unit: TransferUnit) -> tuple[Any, pd.DataFrame]:
-    """The learn unit's prior (``prior.npz``) and rows: read back if finished and intact,
-    else learned (again)."""
+def _learned_prior(out: Path, unit: TransferUnit,
+                   preset: dict[str, Any]) -> tuple[Any, pd.DataFrame, dict, bool]:
+    """A learn unit's prior (its :attr:`LearnPart.file`), rows and info: read back if
+    finished and intact (the file's content sha256 is the unit's), else learned (again).
+    The last item says whether it was learned in this call."""
     from ramrl.agents import TypeModel
 
+    spec = LEARN_PARTS[unit.part]
     units_dir = out / "units"
     done = _read_unit(units_dir, unit, None)
     if done is not None:
         try:
-            model = TypeModel.load(out / "prior.npz")
+            model = TypeModel.load(out / spec.file)
         except CheckpointError:
             model = None
         if model is not None and model.fingerprint() == done[1]["prior_sha256"]:
-            return model, done[0]
+            return model, done[0], done[1], False
         for f in (units_dir / f"{unit.name}.parquet", units_dir / f"{unit.name}.json"):
             os.replace(f, f.with_name(f.name + ".damaged"))
-    model, table = _learn(unit.runs, unit.seed_sequence())
-    model.save(out / "prior.npz")
-    _write_unit(units_dir, unit, table.to_dict("records"), {"part": "learn"},
+    t0 = time.perf_counter()
+    model, rows, info = spec.run(unit, preset)
+    model.save(out / spec.file)
+    _write_unit(units_dir, unit, rows, {**info, "seconds": time.perf_counter() - t0},
                 model.fingerprint())
     done = _read_unit(units_dir, unit, model.fingerprint())
     if done is None:
         raise ResultsError(f"{units_dir / unit.name}: written but not readable back")
-    return model, done[0]
+    return model, done[0], done[1], True
 
 
 def _check_prior(model: Any, path: str | None) -> None:
@@ -402,7 +493,7 @@ def summarize(table: pd.DataFrame, infos: list[dict], prior: Any,
     """The numbers of ``summary.json``."""
     s: dict[str, Any] = {"targets": TARGETS, "prior": repr(prior), "seen_patterns": seen,
                          "parts": {}}
-    vstar = {(i["part"], i["seed"]): i["v_star"] for i in infos}
+    vstar = {(i["part"], i["seed"]): i["v_star"] for i in infos if "v_star" in i}
     for part in ("seen", "unseen"):
         sub = table[table.part == part]
         if sub.empty:
@@ -512,7 +603,7 @@ def summary_markdown(s: dict[str, Any]) -> str:
             lines.append(f"| {TARGETS['false_alarms']} ({part}) | {fa['k']} of {fa['n']} "
                          f"seeds with a false alarm (95% CI [{lo:.3f}, {hi:.3f}]) | "
                          f"{'met' if hi <= 0.01 else 'not shown (CI upper end > 1%)'} |")
-    lines += ["", "The robot part (k surfaces) is not implemented yet.", ""]
+    lines += ["", robot.robot_markdown(s.get("robot", {}))]
     if "seconds_this_call" in s:
         lines.append(f"Wall time of this call: {s['seconds_this_call']:.0f} s.")
     ch = s.get("parts", {}).get("changed")
@@ -535,15 +626,20 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
     """Run (or resume) the study and write episodes.parquet/csv, prior.npz, plots,
     summary.md/json.
 
-    ``quick`` (CI): 2 seeds x 3 runs per part after 30 learning runs: seconds. The
-    default: 50 seeds x 30 runs per part after 500 learning runs (see docs/transfer.md
-    for its wall time). Resumable (module docstring): a rerun computes only the units
-    that are not finished.
+    ``quick`` (CI): 2 seeds x 3 runs per grid part after 30 learning runs, the robot's
+    quick sizes: seconds. The default: 50 seeds x 30 runs per grid part after 500 learning
+    runs, and the robot's 10 seeds x 10 runs after 50 (see docs/transfer.md for the wall
+    times). ``seeds``, ``runs``, ``learn_runs`` set the grid parts; the robot parts have
+    their own sizes (:func:`ramrl.studies._transfer_robot.robot_preset`). Resumable
+    (module docstring): a rerun computes only the units that are not finished.
 
     Args:
         prior: a type model file to use instead of the ``learn`` part (its path and content
-            sha256 are part of the config; a copy is written as ``prior.npz``).
-        prior_weight: w, the prior's counts x w are the pseudo-counts (default 1).
+            sha256 are part of the config; a copy is written as ``prior.npz``). The robot
+            parts still learn their own prior (``robot-learn``): a maze type model does not
+            apply to the robot.
+        prior_weight: w, the maze prior's counts x w are the pseudo-counts (default 1); the
+            robot's prior has weight 1.
         fresh: move an existing results folder aside first.
         progress: print a line per finished unit (stderr).
 
@@ -559,7 +655,7 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
     from ramrl.experiments.storage import atomic_write_bytes, atomic_write_json
 
     t0 = time.perf_counter()
-    preset = {"seeds": 2, "runs": 3, "learn_runs": 30} if quick else \
+    preset: dict[str, Any] = {"seeds": 2, "runs": 3, "learn_runs": 30} if quick else \
         {"seeds": 50, "runs": 30, "learn_runs": 500}
     for key, val in (("seeds", seeds), ("runs", runs), ("learn_runs", learn_runs)):
         if val is not None:
@@ -569,9 +665,11 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
     prior_path = None if prior is None else os.path.abspath(os.fspath(prior))
     if given is not None:
         _check_prior(given, prior_path)
+    preset["robot"] = robot.robot_preset(quick)
     out = Path(out_dir)
-    config: dict[str, Any] = {"study": "transfer", "root_seed": root_seed, **preset,
-                              "prior_weight": weight, "prior": None}
+    config: dict[str, Any] = json.loads(json.dumps(jsonable(
+        {"study": "transfer", "root_seed": root_seed, **preset, "prior_weight": weight,
+         "prior": None})))
     if given is not None:
         config["learn_runs"] = None
         config["prior"] = {"path": prior_path, "sha256": given.fingerprint()}
@@ -579,42 +677,52 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
     units = transfer_units(preset, root_seed, learn=given is None, prior_weight=weight)
     units_dir = out / "units"
     units_dir.mkdir(exist_ok=True)
-    rows: list[dict] = []
-    if given is None:
-        model, learn_frame = _learned_prior(out, units[0])
-        rows += learn_frame.to_dict("records")
-    else:
-        model = given
+    priors: dict[str, Any] = {}
+    if given is not None:
+        priors["learn"] = given
         given.save(out / "prior.npz")
-    sha = model.fingerprint()
-    ctx = Context(model, _seen_patterns(model))
+    seen: list[str] | None = None       # the patterns of the maze prior, once it is known
+    rows: list[dict] = []
     infos: list[dict] = []
     for unit in units:
-        if unit.part == "learn":
-            continue
-        done = _read_unit(units_dir, unit, sha)
-        if done is None:
-            r, info = PARTS[unit.part].run(unit, ctx)
-            _write_unit(units_dir, unit, r, info, sha)
+        if unit.part in LEARN_PARTS:
+            model, frame, info, learned = _learned_prior(out, unit, preset)
+            priors[unit.part] = model
+            if progress and learned:
+                click.echo(f"done {unit.name}", err=True)
+        else:
+            if seen is None:
+                seen = _seen_patterns(priors["learn"])
+            sha = priors[PARTS[unit.part].prior].fingerprint()
             done = _read_unit(units_dir, unit, sha)
             if done is None:
-                raise ResultsError(f"{units_dir / unit.name}: written but not readable back")
-            if progress:
-                click.echo(f"done {unit.name}", err=True)
-        rows += done[0].to_dict("records")
-        infos.append(done[1])
+                t1 = time.perf_counter()
+                r, info = PARTS[unit.part].run(unit, Context(priors, seen, preset))
+                _write_unit(units_dir, unit, r, {**info, "seconds": time.perf_counter() - t1},
+                            sha)
+                done = _read_unit(units_dir, unit, sha)
+                if done is None:
+                    raise ResultsError(f"{units_dir / unit.name}: written but not readable "
+                                       f"back")
+                if progress:
+                    click.echo(f"done {unit.name}", err=True)
+            frame, info = done
+        rows += frame.to_dict("records")
+        infos.append(info)
     table = pd.DataFrame(rows)
-    summary = summarize(table, infos, model, ctx.seen)
+    summary = summarize(table, infos, priors["learn"], seen or [])
+    summary["robot"] = robot.summarize_robot(table, infos)
     summary["config"] = config
     summary["units"] = infos
     buf = io.BytesIO()
     table.to_parquet(buf, index=False)
     atomic_write_bytes(out / "episodes.parquet", buf.getvalue())
     atomic_write_bytes(out / "episodes.csv", table.to_csv(index=False).encode())
-    files = [str(out / "episodes.parquet"), str(out / "prior.npz")]
+    files = [str(out / "episodes.parquet")]
+    files += [str(out / LEARN_PARTS[name].file) for name in LEARN_PARTS if name in priors]
     seen_rows = table[table.part == "seen"].copy()
     if not seen_rows.empty:
-        vs = {(i["part"], i["seed"]): i["v_star"] for i in infos}
+        vs = {(i["part"], i["seed"]): i["v_star"] for i in infos if "v_star" in i}
         seen_rows["policy_value"] = [pv / vs[("seen", sd)] for pv, sd in
                                      zip(seen_rows.policy_value, seen_rows.seed, strict=True)]
         seen_rows = seen_rows.rename(columns={"variant": "agent", "seed": "experiment"})
@@ -631,19 +739,21 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
 @click.command("transfer", cls=RamrlCommand)
 @click.option("--out", "out", default="results/transfer", show_default=True,
               type=click.Path(file_okay=False), help="Results folder (resumable).")
-@click.option("--quick", is_flag=True, help="A seconds-long run (CI): 2 seeds x 3 runs.")
+@click.option("--quick", is_flag=True, help="A seconds-long run (CI): 2 seeds x 3 runs "
+              "(the robot 1 seed x 2 runs at 20x20x10).")
 @click.option("--seeds", default=None, type=BoundedInt(1, MAX_EXPERIMENTS),
-              help="Layouts (seeds) per part [default 50; quick 2].")
+              help="Layouts (seeds) per grid part [default 50; quick 2].")
 @click.option("--runs", default=None, type=BoundedInt(1, MAX_RUNS),
-              help="Runs per layout and learner [default 30; quick 3].")
+              help="Runs per layout and learner of the grid parts [default 30; quick 3].")
 @click.option("--learn-runs", default=None, type=BoundedInt(1, MAX_RUNS),
               help="Runs on the marble maze that learn the prior [default 500; quick 30].")
 @click.option("--prior", default=None, type=click.Path(exists=True, dir_okay=False),
-              help="A type model file to transfer instead of learning one on the marble "
-                   "maze (the learn part is skipped).")
+              help="A type model file to transfer to the mazes instead of learning one on "
+                   "the marble maze (the learn part is skipped; the robot still learns "
+                   "its own).")
 @click.option("--prior-weight", default=None,
               type=FiniteFloat(0, MAX_PRIOR_WEIGHT, low_open=True),
-              help="Weight w of the prior's counts as pseudo-counts [default 1].")
+              help="Weight w of the maze prior's counts as pseudo-counts [default 1].")
 @click.option("--seed", "root_seed", default=2014, show_default=True,
               type=BoundedInt(0, MAX_SEED), help="Root seed.")
 @click.option("--fresh", is_flag=True, help="Move an existing results folder aside first.")
@@ -651,12 +761,13 @@ def reproduce_transfer(out_dir: str | os.PathLike, *, quick: bool = False,
 def command(out: str, quick: bool, seeds: int | None, runs: int | None,
             learn_runs: int | None, prior: str | None, prior_weight: float | None,
             root_seed: int, fresh: bool, progress: bool) -> None:
-    """Transfer (issue 14): a marble-maze prior on generated mazes, and changed dynamics.
+    """Transfer (issue 14): a marble-maze prior on generated mazes, changed dynamics, and
+    the robot's prior in rearranged rooms.
 
-    Writes episodes.parquet/csv, prior.npz (the type model file), transfer-seen*.png/svg,
-    summary.md/json. The default run takes 2 to 5 minutes on one core
-    (docs/transfer.md states the measured wall time); --quick takes seconds. Re-running
-    the same command resumes.
+    Writes episodes.parquet/csv, prior.npz and robot_prior.npz (the type model files),
+    transfer-seen*.png/svg, summary.md/json, units/. The default run takes 2 to 5 minutes
+    on one core plus the robot parts' 10 to 25 (docs/transfer.md states the measured wall
+    times); --quick takes seconds. Re-running the same command resumes.
     """
     from ramrl.agents import TypeModel
 
