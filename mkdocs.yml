@@ -97,6 +97,7 @@ nav:
           - ramrl.planning: api/ramrl.planning.md
           - ramrl.planning.evaluation: api/ramrl.planning.evaluation.md
           - ramrl.planning.incremental: api/ramrl.planning.incremental.md
+          - ramrl.planning.iterative: api/ramrl.planning.iterative.md
           - ramrl.planning.kernels: api/ramrl.planning.kernels.md
           - ramrl.planning.solvers: api/ramrl.planning.solvers.md
       - Environments (layer 3):

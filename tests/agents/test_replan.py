@@ -263,3 +263,53 @@ def test_replan_now_forces_a_solve_whatever_the_schedule(monkeypatch, path):
     np.testing.assert_array_equal(ramrl.ties(agent.Q_)[~ram.terminal_states],
                                   scratch_ties(agent, ram)[~ram.terminal_states])
     np.testing.assert_array_equal(agent.z_last_, agent.z_)
+
+
+@pytest.fixture
+def iterative_path(monkeypatch):
+    """The path above ITERATIVE_MIN states (no factorization) on small worlds."""
+    from ramrl.planning import incremental
+
+    monkeypatch.setattr(ram_rmax_module, "EXACT_SMALL_MAX", 0)
+    monkeypatch.setattr(incremental, "ITERATIVE_MIN", 0)
+
+
+@settings(max_examples=8, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(rows=st.integers(2, 5), cols=st.integers(2, 6), seed=st.integers(0, 10_000),
+       slip=st.sampled_from([0.0, 0.1, 0.2]), M=st.integers(1, 4),
+       replan=st.sampled_from(["every", "doubling"]))
+def test_iterative_path_ties_equal_a_solve_from_scratch(iterative_path, rows, cols, seed, slip,
+                                                        M, replan):
+    env = env_of(random_layout(rows, cols, seed, slip))
+    agent = make_agent("ram-rmax", env.unwrapped.ram, {"r_max": 1.0, "M": M, "replan": replan},
+                       seed)
+    assert agent._exact is not None and agent._exact.iterative
+    if replan == "every":
+        run_checked(env, agent, 200, seed)
+    else:                                   # between solves Q_ is the last solve's
+        rows_ = run_episodes(env, agent, 3, env_seed=seed)
+        assert all(r["steps"] > 0 for r in rows_)
+        agent.replan_now()
+        live = ~env.unwrapped.ram.terminal_states
+        np.testing.assert_array_equal(ramrl.ties(agent.Q_)[live],
+                                      scratch_ties(agent, env.unwrapped.ram)[live])
+    assert agent._exact.lu is None          # nothing was factorized
+
+
+def test_iterative_policy_value_equals_the_lu_one(monkeypatch):
+    from ramrl.experiments import runner
+    from ramrl.planning import iterative
+
+    env = env_of(random_layout(5, 6, 11, 0.1))
+    ram = env.unwrapped.ram
+    agent = RAMRmax.from_ram(ram, r_max=1.0, M=2, seed=0)
+    run_episodes(env, agent, 5, env_seed=0)
+    start = int(env.unwrapped.start_state)
+    monkeypatch.setattr(runner, "DENSE_MAX", 0)
+    qs = [agent.Q_, ramrl.solve(ram).Q, np.zeros_like(agent.Q_)]     # all tied: a random walk
+    lu = [runner.policy_value(ram, Q, start) for Q in qs]
+    monkeypatch.setattr(iterative, "ITERATIVE_MIN", 0)
+    swept = [runner.policy_value(ram, Q, start) for Q in qs]
+    assert not np.isnan(lu[1:]).any()
+    np.testing.assert_allclose(swept, lu, atol=1e-12)           # NaN where the LU says NaN

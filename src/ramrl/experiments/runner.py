@@ -174,6 +174,7 @@ def _policy_value_sparse(W, start, arr, gamma):
     import scipy.sparse.linalg as spla
 
     from ramrl.planning.evaluation import _reach_backward
+    from ramrl.planning.iterative import ITERATIVE_MIN, evaluate_scc
 
     n, l = arr.eta.shape
     live = ~arr.term
@@ -198,11 +199,18 @@ def _policy_value_sparse(W, start, arr, gamma):
         keep_rows = sp.diags((~bad).astype(np.float64))
         P = keep_rows @ P
         b = np.where(bad, 0.0, b)
-    A = (sp.identity(n, format="csc") - gamma * P).tocsc()
-    try:
-        V = spla.splu(A).solve(b)
-    except RuntimeError:            # singular to working precision
-        return float("nan")
+    if n > ITERATIVE_MIN:
+        # No factorization at this size: component-wise solves (ramrl.planning.iterative).
+        P = P.tocsr()
+        V = np.zeros(n)
+        evaluate_scc(P.indptr.astype(np.int64), P.indices.astype(np.int64),
+                     gamma * P.data, b, V)
+    else:
+        A = (sp.identity(n, format="csc") - gamma * P).tocsc()
+        try:
+            V = spla.splu(A).solve(b)
+        except RuntimeError:            # singular to working precision
+            return float("nan")
     top = float(arr.term_value[arr.term].max()) if arr.term.any() else -np.inf
     v = float(V[start])
     if not np.isfinite(v) or (gamma == 1.0 and np.isfinite(top)

@@ -52,6 +52,14 @@ from-scratch :func:`ramrl.solve` of the current empirical model.
 
 Memory is O(n (m + l)) plus the LU factors of one n x n sparse matrix (a 2-D grid numbered
 by COLAMD: ~10 nonzeros per state at n = 10^4); nothing n x n or n x m x n.
+
+**Above** :data:`ramrl.planning.iterative.ITERATIVE_MIN` **states** nothing is factorized
+(the LU's fill would dominate time and memory): layers 1 and 2 are off, and every solve the
+schedule asks for is layer 3 by :func:`ramrl.planning.iterative.iterative_policy_iteration`
+(value-iteration sweeps from the last values, then policy iteration whose evaluations solve
+the policy's strongly connected components in topological order), warm-started from the
+last solve. The tie-set guarantee is the same; the cost per solve is O(n) plus the dense
+solves of the components.
 """
 
 from __future__ import annotations
@@ -63,6 +71,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
+from ramrl.planning.iterative import ITERATIVE_MIN, iterative_policy_iteration
 from ramrl.planning.kernels import improve_policy, ram_backup, repair_proper
 
 __all__ = ["GMRES_MAX", "RESIDUAL_TOL", "ExactReplanner"]
@@ -73,6 +82,9 @@ RESIDUAL_TOL = 2e-14
 #: evaluations) before giving up and refactorizing.
 REFINE_MAX = 8
 GMRES_MAX = 30
+#: Value-iteration sweeps at most before a warm full solve's first evaluation above
+#: ITERATIVE_MIN states (ramrl.planning.iterative): the last values are close.
+WARM_VI_SWEEPS = 200
 
 
 # ---------------------------------------------------------------------------------------
@@ -545,6 +557,10 @@ class ExactReplanner:
                      np.array([0.0, 0.0, 0.0, self.top, 0.0, 0.0, 0.0, 0.0, 0.0, 1e9, 0.0]))
         self.lu = None
         self.valid = False
+        # Above ITERATIVE_MIN states nothing is factorized: every solve the schedule asks
+        # for is a full one by ramrl.planning.iterative (valid stays False, so the
+        # compiled step hands each one to full_solve), warm-started from the last values.
+        self.iterative = n > ITERATIVE_MIN
         self.certified = self.warm = self.full = self.fallback = self.refactors = 0
         self.factor_seconds = self.full_seconds = 0.0
 
@@ -608,6 +624,16 @@ class ExactReplanner:
 
     def _full_solve(self, policy, t, known, Q, V, z, z_last, structure, max_iter):
         kappa, eta, term = self.kappa, self.eta, self.term
+        if self.iterative:
+            self.full += 1
+            arrays = (kappa, eta, t, self.reward, term, self.term_value, known, self.r_max)
+            ok, iters, trapped = iterative_policy_iteration(
+                policy, V, Q, arrays, self.gamma, self.tie_tol, max_iter,
+                vi_sweeps=WARM_VI_SWEEPS)
+            if ok:
+                z_last[:] = z
+                return True, iters
+            return self._fallback(policy, t, known, Q, V, z, z_last, structure, max_iter)
         trapped = (repair_proper(policy, kappa, eta, t, term, known) if self.gamma == 1.0
                    else np.zeros(self.n, bool))
         self.full += 1
@@ -647,7 +673,10 @@ class ExactReplanner:
                     trapped = repair_proper(policy, kappa, eta, t, term, known)
                     if trapped.any():
                         break
-        # Fallback: the public solver (value iteration safety net, trapped states).
+        return self._fallback(policy, t, known, Q, V, z, z_last, structure, max_iter)
+
+    def _fallback(self, policy, t, known, Q, V, z, z_last, structure, max_iter):
+        """The public solver (value iteration safety net, trapped states)."""
         from ramrl.planning.solvers import solve
 
         self.fallback += 1

@@ -27,6 +27,7 @@ from ramrl.planning._inputs import (
     _start_values,
     _trapped,
 )
+from ramrl.planning.iterative import ITERATIVE_MIN, iterative_policy_iteration
 from ramrl.planning.kernels import (
     fold_known,
     improve_policy,
@@ -320,6 +321,10 @@ def policy_iteration(model: RAM | MDP, *, gamma: float = 1.0,
     why = _ssp_violation(model, gamma, t, known, r_max)
     if why is not None:
         raise ValidationError(why)
+    if isinstance(model, RAM) and n > ITERATIVE_MIN:
+        result = _iterative_pi(arr, policy, gamma, tie_tol, max_iter, on_failure)
+        if result is not None:
+            return result
     if isinstance(model, RAM):
         if n <= DENSE_MAX:
             Q = np.empty((n, m))
@@ -365,6 +370,23 @@ def policy_iteration(model: RAM | MDP, *, gamma: float = 1.0,
             ok = True
             break
     return _pi_result(Q, trapped, iters, ok, max_iter, on_failure, "sparse")
+
+
+def _iterative_pi(arr, policy, gamma, tie_tol, max_iter, on_failure) -> PlanResult | None:
+    """Policy iteration by :mod:`ramrl.planning.iterative` (n > ITERATIVE_MIN); None when
+    it cannot answer (trapped states at gamma = 1), for the sparse path to take over."""
+    n, m = arr.kappa.shape[0], arr.t.shape[1]
+    eta_safe = np.where(arr.eta < 0, np.arange(n)[:, None], arr.eta)
+    arrays = (arr.kappa, eta_safe, arr.t, arr.reward, arr.term, arr.term_value, arr.known,
+              arr.r_max)
+    pol = policy.copy()
+    V = np.zeros(n)
+    Q = np.empty((n, m))
+    ok, iters, trapped = iterative_policy_iteration(pol, V, Q, arrays, gamma, tie_tol,
+                                                    max_iter)
+    if trapped.any() or (not ok and iters < max_iter):
+        return None
+    return _pi_result(Q, trapped, iters, ok, max_iter, on_failure, "iterative")
 
 
 def _pi_result(Q, trapped, iters, ok, max_iter, on_failure, kind) -> PlanResult:

@@ -1,0 +1,471 @@
+"""Planning without factorizations, for RAMs too large for a sparse LU (issue 11: n to 10^6).
+
+Policy iteration (Algorithm 1, lines 11-17, solved as :func:`ramrl.solve` does) needs an
+exact evaluation of each policy. Below :data:`ITERATIVE_MIN` states ramrl factorizes
+I - gamma P_pi (dense or sparse LU). Above it the LU's fill makes that the cost and the
+memory of the whole run (on a 1000 x 1000 grid, SuperLU's factors alone exceed 1 GB), so
+this module evaluates by **Gauss-Seidel sweeps in exit order**: the states sorted by their
+breadth-first distance to an *exit* (a terminal state, or a state whose policy action is
+unknown and valued r_max) along the reversed transitions of the policy. A state is then
+updated after the states its likely successors lead through on the way out, so one sweep
+carries values along every shortest path; the remaining error (slips sideways, loops)
+shrinks geometrically per sweep. Sweeps stop when the *true* residual
+max |b + gamma P_pi V - V| is below ``rel_tol * max(1, max |V|)`` (checked, not inferred
+from the last change); the value error is at most the policy's largest expected number of
+steps times that residual (about 1e-10 at n = 10^6 with the default 1e-14, against
+``TIE_TOL = 1e-9``).
+
+:func:`iterative_policy_iteration` starts with value iteration in the same order (all
+actions, to a loose tolerance) from the given values, takes its greedy policy (keeping the
+given actions within the tie tolerance), and then runs policy iteration with the sweeping
+evaluation until the policy is stable: the same answer, in the tie-set sense, as
+:func:`ramrl.solve`'s sparse policy iteration, without any n x n factor. Memory is O(n l).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse import csgraph
+
+from ramrl.planning.kernels import fold_known, improve_policy, ram_backup, repair_proper
+
+__all__ = ["ITERATIVE_MIN", "SWEEP_RESIDUAL_TOL", "exit_order", "gauss_seidel",
+           "iterative_policy_iteration", "policy_system"]
+
+#: Above this many states, :func:`ramrl.solve`, RAM-Rmax's replanner and the runner's
+#: policy value evaluate by sweeps instead of a sparse LU. The robot's 60x60x16 setting
+#: (57,600 states) is above; the 100 x 100 grids (10^4) and everything smaller keep their
+#: factorizations (and their results, bit for bit).
+ITERATIVE_MIN = 50_000
+#: Relative true residual to which evaluations are swept.
+SWEEP_RESIDUAL_TOL = 1e-14
+#: Sweeps allowed per evaluation before giving up (the caller falls back).
+MAX_SWEEPS = 200_000
+#: Value-iteration sweeps (in value order) before the first evaluation: at most this many,
+#: until no value changes by more than VI_TOL (relative). Measured on generated 1000 x 1000
+#: worlds from a cold start: 200 sweeps left 81 evaluations to do, 400 left 5 (an
+#: evaluation costs ~30 sweeps there).
+VI_SWEEPS = 2_000
+VI_TOL = 1e-7
+#: Sweeps between two looks at the greedy policy.
+VI_CHUNK = 25
+
+
+@numba.njit(cache=True)
+def policy_system(policy, kappa, eta, t, reward, term, term_value, gamma, known, r_max,
+                  trapped):
+    """CSR of gamma P_pi (fixed rows empty) and b. Fixed rows: terminal (b = value),
+    unknown policy action (b = r_max, Algorithm 1 line 14), trapped (b = -inf)."""
+    n, l = eta.shape
+    indptr = np.zeros(n + 1, np.int64)
+    for s in range(n):
+        c = kappa[s]
+        cnt = 0
+        if not term[s] and not trapped[s] and known[c, policy[s]]:
+            for o in range(l):
+                if t[c, policy[s], o] > 0.0:
+                    cnt += 1
+        indptr[s + 1] = indptr[s] + cnt
+    indices = np.empty(indptr[n], np.int64)
+    data = np.empty(indptr[n])
+    b = np.empty(n)
+    for s in range(n):
+        c = kappa[s]
+        a = policy[s]
+        if term[s]:
+            b[s] = term_value[s]
+        elif trapped[s]:
+            b[s] = -np.inf
+        elif not known[c, a]:
+            b[s] = r_max
+        else:
+            b[s] = reward[c, a]
+            pos = indptr[s]
+            for o in range(l):
+                p = t[c, a, o]
+                if p > 0.0:
+                    indices[pos] = eta[s, o]
+                    data[pos] = gamma * p
+                    pos += 1
+    return indptr, indices, data, b
+
+
+def exit_order(indptr: np.ndarray, indices: np.ndarray, fixed: np.ndarray) -> np.ndarray:
+    """States by breadth-first distance to a fixed (exit) row along reversed edges; states
+    that reach no exit come last, in index order. An (n,) int64 permutation."""
+    n = fixed.shape[0]
+    adj = sp.csr_matrix((np.ones(indices.shape[0], np.int8), indices, indptr), shape=(n, n))
+    rev = sp.bmat([[adj.T.tocsr(), None],
+                   [sp.csr_matrix(fixed.astype(np.int8)[None, :]), None]], format="csr")
+    rev = sp.csr_matrix((rev.data, rev.indices, rev.indptr), shape=(n + 1, n + 1))
+    order = csgraph.breadth_first_order(rev, n, directed=True, return_predecessors=False)
+    order = order[1:].astype(np.int64)          # drop the super-source
+    if order.shape[0] < n:
+        seen = np.zeros(n, bool)
+        seen[order] = True
+        order = np.concatenate([order, np.flatnonzero(~seen).astype(np.int64)])
+    return order
+
+
+def value_order(V: np.ndarray) -> np.ndarray:
+    """States by decreasing value (stable): under a near-optimal policy with negative step
+    rewards a state's likely successors are worth more than it, so they come first."""
+    key = np.where(np.isfinite(V), -V, np.inf)
+    return np.argsort(key, kind="stable").astype(np.int64)
+
+
+@numba.njit(cache=True)
+def union_graph(kappa, eta, t, term, known):
+    """CSR of the support of every known action's transitions (duplicates allowed)."""
+    n, l = eta.shape
+    m = t.shape[1]
+    indptr = np.zeros(n + 1, np.int64)
+    for s in range(n):
+        cnt = 0
+        if not term[s]:
+            c = kappa[s]
+            for a in range(m):
+                if known[c, a]:
+                    for o in range(l):
+                        if t[c, a, o] > 0.0:
+                            cnt += 1
+        indptr[s + 1] = indptr[s] + cnt
+    indices = np.empty(indptr[n], np.int64)
+    for s in range(n):
+        pos = indptr[s]
+        if not term[s]:
+            c = kappa[s]
+            for a in range(m):
+                if known[c, a]:
+                    for o in range(l):
+                        if t[c, a, o] > 0.0:
+                            indices[pos] = eta[s, o]
+                            pos += 1
+    return indptr, indices
+
+
+@numba.njit(cache=True)
+def _residual_csr(indptr, indices, data, b, V):
+    big = 0.0
+    for s in range(V.shape[0]):
+        acc = b[s]
+        for e in range(indptr[s], indptr[s + 1]):
+            acc += data[e] * V[indices[e]]
+        if indptr[s + 1] > indptr[s]:
+            r = abs(acc - V[s])
+        elif V[s] == b[s]:
+            r = 0.0
+        else:
+            r = abs(b[s] - V[s])
+        if r > big or r != r:
+            big = r
+    return big
+
+
+@numba.njit(cache=True)
+def gauss_seidel(indptr, indices, data, b, order, V, rel_tol, max_sweeps):
+    """Sweep V <- b + (gamma P) V in ``order`` until the true residual is at most
+    ``rel_tol * max(1, max |V|)``. Returns (sweeps, residual, converged)."""
+    n = V.shape[0]
+    for s in range(n):
+        if indptr[s + 1] == indptr[s]:
+            V[s] = b[s]
+    sweeps = 0
+    res = np.inf
+    while sweeps < max_sweeps:
+        delta = 0.0
+        scale = 1.0
+        for q in range(n):
+            s = order[q]
+            if indptr[s + 1] == indptr[s]:
+                continue
+            acc = b[s]
+            diag = 0.0
+            for e in range(indptr[s], indptr[s + 1]):
+                j = indices[e]
+                if j == s:
+                    diag += data[e]      # a bump into a wall: solved for, not iterated
+                else:
+                    acc += data[e] * V[j]
+            if diag >= 1.0:
+                return sweeps, np.nan, False     # an improper row: the caller falls back
+            if diag != 0.0:
+                acc /= 1.0 - diag
+            d = abs(acc - V[s])
+            if d > delta or d != d:
+                delta = d
+            V[s] = acc
+            if abs(acc) > scale:
+                scale = abs(acc)
+        sweeps += 1
+        if delta != delta:
+            return sweeps, np.nan, False
+        if delta <= rel_tol * scale:
+            res = _residual_csr(indptr, indices, data, b, V)
+            if res <= rel_tol * scale:
+                return sweeps, res, True
+    return sweeps, res, False
+
+
+@numba.njit(cache=True)
+def tarjan_scc(indptr, indices):
+    """Strongly connected components of a CSR graph (Tarjan's algorithm, iterative).
+
+    Returns (comp_ptr, comp_states): component q holds comp_states[comp_ptr[q]:
+    comp_ptr[q + 1]]; components come in reverse topological order (every edge leaving a
+    component points into an earlier one), the order in which values can be solved."""
+    n = indptr.shape[0] - 1
+    index = np.full(n, -1, np.int64)
+    low = np.zeros(n, np.int64)
+    on_stack = np.zeros(n, np.bool_)
+    stack = np.empty(n, np.int64)
+    call = np.empty(n, np.int64)        # DFS call stack: states
+    edge = np.empty(n, np.int64)        # and the next edge to look at
+    comp_states = np.empty(n, np.int64)
+    comp_ptr = np.zeros(n + 1, np.int64)
+    sp_ = 0
+    nc = 0
+    filled = 0
+    counter = 0
+    for root in range(n):
+        if index[root] >= 0:
+            continue
+        depth = 0
+        call[0] = root
+        edge[0] = indptr[root]
+        index[root] = counter
+        low[root] = counter
+        counter += 1
+        stack[sp_] = root
+        sp_ += 1
+        on_stack[root] = True
+        while depth >= 0:
+            v = call[depth]
+            e = edge[depth]
+            if e < indptr[v + 1]:
+                edge[depth] = e + 1
+                w = indices[e]
+                if index[w] < 0:
+                    index[w] = counter
+                    low[w] = counter
+                    counter += 1
+                    stack[sp_] = w
+                    sp_ += 1
+                    on_stack[w] = True
+                    depth += 1
+                    call[depth] = w
+                    edge[depth] = indptr[w]
+                elif on_stack[w] and index[w] < low[v]:
+                    low[v] = index[w]
+                continue
+            if low[v] == index[v]:
+                while True:
+                    sp_ -= 1
+                    w = stack[sp_]
+                    on_stack[w] = False
+                    comp_states[filled] = w
+                    filled += 1
+                    if w == v:
+                        break
+                nc += 1
+                comp_ptr[nc] = filled
+            depth -= 1
+            if depth >= 0:
+                u = call[depth]
+                if low[v] < low[u]:
+                    low[u] = low[v]
+    return comp_ptr[:nc + 1].copy(), comp_states
+
+
+#: Components up to this size are solved densely in the compiled loop; larger ones by a
+#: sparse LU (one call each).
+DENSE_BLOCK = 400
+
+
+@numba.njit(cache=True)
+def scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, start, pos, dense_block):
+    """Solve V = b + (gamma P) V component by component (in the order of
+    :func:`tarjan_scc`) from component ``start``; ``pos`` is scratch (n,) int64 filled
+    with -1. Stops at the first component larger than ``dense_block`` and returns its
+    number (the caller solves it and calls again from the next), or the number of
+    components when done. Exact up to rounding: each component is a direct solve given the
+    final values of the components it leads to."""
+    nc = comp_ptr.shape[0] - 1
+    for q in range(start, nc):
+        lo = comp_ptr[q]
+        size = comp_ptr[q + 1] - lo
+        if size == 1:
+            s = comp_states[lo]
+            acc = b[s]
+            diag = 0.0
+            for e in range(indptr[s], indptr[s + 1]):
+                j = indices[e]
+                if j == s:
+                    diag += data[e]
+                else:
+                    acc += data[e] * V[j]
+            V[s] = acc / (1.0 - diag) if diag != 0.0 else acc
+            continue
+        if size > dense_block:
+            return q
+        A = np.zeros((size, size))
+        r = np.empty(size)
+        for i in range(size):
+            pos[comp_states[lo + i]] = i
+        for i in range(size):
+            s = comp_states[lo + i]
+            A[i, i] += 1.0
+            acc = b[s]
+            for e in range(indptr[s], indptr[s + 1]):
+                j = indices[e]
+                if pos[j] >= 0:
+                    A[i, pos[j]] -= data[e]
+                else:
+                    acc += data[e] * V[j]
+            r[i] = acc
+        x = np.linalg.solve(A, r)
+        for i in range(size):
+            s = comp_states[lo + i]
+            V[s] = x[i]
+            pos[s] = -1
+    return nc
+
+
+def evaluate_scc(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, b: np.ndarray,
+                 V: np.ndarray, dense_block: int = DENSE_BLOCK) -> None:
+    """V <- the solution of V = b + (gamma P) V for a CSR gamma P with no closed class
+    (a proper policy, or gamma < 1): components in topological order, small ones compiled
+    and dense, large ones by a sparse LU of their block."""
+    import scipy.sparse.linalg as spla
+
+    n = V.shape[0]
+    comp_ptr, comp_states = tarjan_scc(indptr, indices)
+    pos = np.full(n, -1, np.int64)
+    nc = comp_ptr.shape[0] - 1
+    q = 0
+    G = None
+    while q < nc:
+        q = scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, q, pos, dense_block)
+        if q == nc:
+            break
+        if G is None:
+            G = sp.csr_matrix((data, indices, indptr), shape=(n, n))
+        states = np.sort(comp_states[comp_ptr[q]:comp_ptr[q + 1]])
+        inside = np.zeros(n, bool)
+        inside[states] = True
+        rows = G[states]
+        block = rows[:, states]
+        rhs = b[states] + rows[:, ~inside] @ V[~inside]
+        A = sp.identity(states.size, format="csc") - block.tocsc()
+        V[states] = spla.splu(A).solve(rhs)
+        q += 1
+
+
+@numba.njit(cache=True)
+def _vi_sweeps(V, order, kappa, eta, r_eff, gt, term, term_value, tol, max_sweeps):
+    """Gauss-Seidel value iteration over all actions in ``order`` (folded tables)."""
+    n, l = eta.shape
+    m = r_eff.shape[1]
+    for s in range(n):
+        if term[s]:
+            V[s] = term_value[s]
+        elif not (V[s] > -np.inf) or V[s] != V[s]:
+            V[s] = 0.0
+    it = 0
+    while it < max_sweeps:
+        delta = 0.0
+        scale = 1.0
+        for q in range(n):
+            s = order[q]
+            if term[s]:
+                continue
+            c = kappa[s]
+            best = -np.inf
+            for a in range(m):
+                v = r_eff[c, a]
+                diag = 0.0
+                for o in range(l):
+                    g = gt[c, a, o]
+                    if g != 0.0:
+                        j = eta[s, o]
+                        if j == s:
+                            diag += g
+                        else:
+                            v += g * V[j]
+                if diag >= 1.0:
+                    continue        # stays forever: worth -inf at gamma = 1 (< 0 rewards)
+                if diag != 0.0:
+                    v /= 1.0 - diag
+                if v > best:
+                    best = v
+            d = abs(best - V[s])
+            if d > delta:
+                delta = d
+            V[s] = best
+            if abs(best) > scale:
+                scale = abs(best)
+        it += 1
+        if delta <= tol * scale or not np.isfinite(delta):
+            break
+    return it
+
+
+def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray, arrays: tuple,
+                               gamma: float, tie_tol: float, max_iter: int,
+                               vi_sweeps: int = VI_SWEEPS, vi_tol: float = VI_TOL
+                               ) -> tuple[bool, int, np.ndarray]:
+    """Policy iteration in place (policy, V, Q) with component-wise exact evaluations
+    (module docstring).
+
+    ``arrays`` = (kappa, eta_safe, t, reward, term, term_value, known, r_max) with
+    ``eta_safe`` free of -1 (as the kernels take it). ``V`` is the warm start: finite
+    values make the first policy the greedy one of value-iteration sweeps from them (until
+    a sweep changes no value by more than ``vi_tol`` times the largest, at most
+    ``vi_sweeps``) (keeping ``policy``'s actions within the tie tolerance); non-finite or all
+    zero values mean a cold start from the best exits. Returns (converged, evaluations,
+    trapped); not converged means trapped states (V = -inf) at gamma = 1 or ``max_iter``
+    evaluations: the caller falls back.
+    """
+    kappa, eta, t, reward, term, term_value, known, r_max = arrays
+    n = kappa.shape[0]
+    trapped = np.zeros(n, bool)
+    x = V.copy()
+    if not np.isfinite(x).all() or not x.any():
+        indptr, indices = union_graph(kappa, eta, t, term, known)
+        exits = term | ~known[kappa].all(axis=1)
+        exit_value = np.where(term, term_value, r_max)
+        best = exits & (exit_value >= exit_value[exits].max())
+        order = exit_order(indptr, indices, best)
+        x[:] = np.where(term, term_value, 0.0)
+    else:
+        order = value_order(x)
+    if vi_sweeps > 0:
+        # Sweep in chunks until the greedy policy settles (at most n / 1000 states change
+        # their action over a chunk): from there policy iteration needs a few evaluations.
+        r_eff, gt = fold_known(kappa, t, reward, term, known, r_max, gamma)
+        done = 0
+        while done < vi_sweeps:
+            chunk = min(VI_CHUNK, vi_sweeps - done)
+            swept = _vi_sweeps(x, order, kappa, eta, r_eff, gt, term, term_value, vi_tol,
+                               chunk)
+            done += swept
+            ram_backup(x, kappa, eta, t, reward, term, term_value, gamma, known, r_max, Q)
+            before = policy.copy()
+            improve_policy(Q, policy, term, trapped, tie_tol)
+            if swept < chunk or np.count_nonzero(before != policy) <= n // 1000:
+                break
+    for it in range(1, max_iter + 1):
+        if gamma == 1.0:
+            trapped = repair_proper(policy, kappa, eta, t, term, known)
+            if trapped.any():
+                return False, it, trapped
+        indptr, indices, data, b = policy_system(policy, kappa, eta, t, reward, term,
+                                                 term_value, gamma, known, r_max, trapped)
+        evaluate_scc(indptr, indices, data, b, x)
+        ram_backup(x, kappa, eta, t, reward, term, term_value, gamma, known, r_max, Q)
+        if not improve_policy(Q, policy, term, trapped, tie_tol):
+            V[:] = x
+            return True, it, trapped
+    return False, max_iter, trapped

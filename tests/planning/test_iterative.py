@@ -1,0 +1,105 @@
+"""Planning without factorizations (ramrl.planning.iterative; issue 11, n to 10^6)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.sparse import csgraph
+
+import ramrl
+from ramrl.envs.generate import generate_layout
+from ramrl.envs.gridworld import GridWorldEnv
+from ramrl.planning import iterative
+from ramrl.planning._inputs import _ram_arrays
+
+
+def random_graph(n: int, density: float, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    A = sp.random(n, n, density=density, random_state=rng, format="csr")
+    return A.indptr.astype(np.int64), A.indices.astype(np.int64)
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 60), density=st.floats(0.0, 0.2), seed=st.integers(0, 10_000))
+def test_tarjan_finds_the_components_in_reverse_topological_order(n, density, seed):
+    indptr, indices = random_graph(n, density, seed)
+    comp_ptr, states = iterative.tarjan_scc(indptr, indices)
+    assert sorted(states.tolist()) == list(range(n))
+    comp = np.empty(n, int)
+    for q in range(comp_ptr.size - 1):
+        comp[states[comp_ptr[q]:comp_ptr[q + 1]]] = q
+    G = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(n, n))
+    count, labels = csgraph.connected_components(G, directed=True, connection="strong")
+    assert comp_ptr.size - 1 == count
+    # same partition as scipy's
+    assert len({(a, b) for a, b in zip(comp, labels, strict=True)}) == count
+    # every edge leaves a component for an earlier one (or stays inside)
+    for s in range(n):
+        for j in indices[indptr[s]:indptr[s + 1]]:
+            assert comp[j] <= comp[s]
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 500), seed=st.integers(0, 10_000), block=st.sampled_from([1, 3, 400]))
+def test_componentwise_solve_equals_a_sparse_lu(n, seed, block):
+    # A substochastic gamma P with self-loops and cycles: every row leaks 5% or more.
+    rng = np.random.default_rng(seed)
+    k = rng.integers(1, 4, n)
+    rows = np.repeat(np.arange(n), k)
+    cols = np.where(rng.random(rows.size) < 0.7, (rows + rng.integers(-3, 4, rows.size)) % n,
+                    rng.integers(0, n, rows.size))
+    vals = rng.random(rows.size)
+    P = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
+    P = sp.diags(rng.uniform(0.5, 0.95, n) / np.asarray(P.sum(axis=1)).ravel()) @ P
+    P = sp.csr_matrix(P)
+    b = rng.normal(size=n)
+    expect = spla.spsolve((sp.identity(n) - P).tocsc(), b)
+    V = np.zeros(n)
+    # block = 1: every component of two or more states goes through the sparse LU branch
+    iterative.evaluate_scc(P.indptr.astype(np.int64), P.indices.astype(np.int64), P.data, b, V,
+                           dense_block=block)
+    np.testing.assert_allclose(V, expect, rtol=1e-10, atol=1e-10)
+
+
+def world(size: int, seed: int, kind: str = "rooms"):
+    return GridWorldEnv(layout=generate_layout(kind, size, seed=seed)).ram
+
+
+@pytest.mark.parametrize("size,seed,kind", [(12, 0, "rooms"), (20, 1, "rooms"), (15, 2, "maze"),
+                                            (30, 3, "rooms")])
+@pytest.mark.parametrize("warm", [False, True])
+def test_iterative_policy_iteration_has_the_tie_sets_of_solve(size, seed, kind, warm):
+    ram = world(size, seed, kind)
+    ref = ramrl.solve(ram)                  # dense or sparse LU at these sizes
+    arr = _ram_arrays(ram, None, None, None)
+    n, m = ram.n_states, ram.n_actions
+    eta = np.where(arr.eta < 0, np.arange(n)[:, None], arr.eta)
+    arrays = (arr.kappa, eta, arr.t, arr.reward, arr.term, arr.term_value, arr.known, arr.r_max)
+    policy = np.zeros(n, np.int64)
+    V = np.zeros(n)
+    if warm:                                # e.g. the last solve of a slightly other model
+        V = np.where(np.isfinite(ref.V), ref.V, 0.0) + 0.01 * np.random.default_rng(0).random(n)
+    Q = np.empty((n, m))
+    ok, evaluations, trapped = iterative.iterative_policy_iteration(policy, V, Q, arrays, 1.0,
+                                                                    ramrl.TIE_TOL, 100)
+    assert ok and not trapped.any() and evaluations >= 1
+    live = ~ram.terminal_states
+    np.testing.assert_array_equal(ramrl.ties(Q)[live], ramrl.ties(ref.Q)[live])
+    np.testing.assert_allclose(V[live], ref.V[live], atol=1e-10)
+
+
+def test_solve_uses_it_above_the_threshold_and_agrees(monkeypatch):
+    from ramrl.planning import solvers
+
+    ram = world(25, 4)
+    ref = ramrl.solve(ram)
+    monkeypatch.setattr(solvers, "ITERATIVE_MIN", 0)
+    plan = ramrl.solve(ram)
+    assert plan.method == "policy-iteration/iterative" and ref.method != plan.method
+    live = ~ram.terminal_states
+    np.testing.assert_array_equal(ramrl.ties(plan.Q)[live], ramrl.ties(ref.Q)[live])
+    np.testing.assert_allclose(plan.V[live], ref.V[live], atol=1e-10)
