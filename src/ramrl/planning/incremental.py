@@ -82,9 +82,11 @@ RESIDUAL_TOL = 2e-14
 #: evaluations) before giving up and refactorizing.
 REFINE_MAX = 8
 GMRES_MAX = 30
-#: Value-iteration sweeps at most before a warm full solve's first evaluation above
-#: ITERATIVE_MIN states (ramrl.planning.iterative): the last values are close.
-WARM_VI_SWEEPS = 200
+#: Value-iteration sweeps before a warm full solve's first evaluation above ITERATIVE_MIN
+#: states (ramrl.planning.iterative): none, policy iteration starts from the last policy.
+#: Measured at n = 10^5 after a count change: 25 sweeps (0.36 s) then 1-2 evaluations
+#: (0.07 s each) against 1-2 evaluations alone.
+WARM_VI_SWEEPS = 0
 
 
 # ---------------------------------------------------------------------------------------

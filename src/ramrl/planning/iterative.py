@@ -29,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
+from ramrl._linalg import solve_mmatrix_profile
 from ramrl.planning.kernels import fold_known, improve_policy, ram_backup, repair_proper
 
 __all__ = ["ITERATIVE_MIN", "SWEEP_RESIDUAL_TOL", "exit_order", "gauss_seidel",
@@ -279,9 +280,12 @@ def tarjan_scc(indptr, indices):
     return comp_ptr[:nc + 1].copy(), comp_states
 
 
-#: Components up to this size are solved densely in the compiled loop; larger ones by a
-#: sparse LU (one call each).
-DENSE_BLOCK = 400
+#: Components up to this size are solved in the compiled loop (dense storage, elimination
+#: that follows the profile); larger ones by a sparse LU (one SuperLU call each, ~0.6 ms
+#: of overhead). Measured on a generated 316 x 316 world's optimal policy (21,192
+#: components, the largest 929): 0.50 s with 24, 0.15 s with 128, 0.09 s with 400, 0.07 s
+#: with 2,000 (LAPACK's dense LU instead of the profile elimination: 0.24 s with 400).
+DENSE_BLOCK = 1000
 
 
 @numba.njit(cache=True)
@@ -289,9 +293,11 @@ def scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, start, pos, de
     """Solve V = b + (gamma P) V component by component (in the order of
     :func:`tarjan_scc`) from component ``start``; ``pos`` is scratch (n,) int64 filled
     with -1. Stops at the first component larger than ``dense_block`` and returns its
-    number (the caller solves it and calls again from the next), or the number of
-    components when done. Exact up to rounding: each component is a direct solve given the
-    final values of the components it leads to."""
+    number (the caller solves it and calls again from the next), the number of components
+    when done, or -1 - q when component q is a closed class (no edge leaves it and no row
+    leaks: the policy may never terminate, its value is undefined at gamma = 1). Exact up
+    to rounding: each component is a direct solve given the final values of the components
+    it leads to."""
     nc = comp_ptr.shape[0] - 1
     for q in range(start, nc):
         lo = comp_ptr[q]
@@ -306,12 +312,18 @@ def scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, start, pos, de
                     diag += data[e]
                 else:
                     acc += data[e] * V[j]
+            if diag >= 1.0 - 1e-12:
+                return -1 - q                   # a closed class: the policy is improper
             V[s] = acc / (1.0 - diag) if diag != 0.0 else acc
             continue
+        if not _leaks(indptr, indices, data, comp_ptr, comp_states, q, pos):
+            return -1 - q
         if size > dense_block:
             return q
         A = np.zeros((size, size))
         r = np.empty(size)
+        hi = np.arange(size)
+        lw = np.arange(size)
         for i in range(size):
             pos[comp_states[lo + i]] = i
         for i in range(size):
@@ -321,11 +333,18 @@ def scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, start, pos, de
             for e in range(indptr[s], indptr[s + 1]):
                 j = indices[e]
                 if pos[j] >= 0:
-                    A[i, pos[j]] -= data[e]
+                    pj = pos[j]
+                    A[i, pj] -= data[e]
+                    if pj > hi[i]:
+                        hi[i] = pj
+                    if i > lw[pj]:
+                        lw[pj] = i
                 else:
                     acc += data[e] * V[j]
             r[i] = acc
-        x = np.linalg.solve(A, r)
+        # I - gamma P_cc is a nonsingular M-matrix (the component leaks): elimination
+        # without pivoting that follows the profile (Tarjan's order keeps it narrow).
+        x = solve_mmatrix_profile(A, r, hi, lw)
         for i in range(size):
             s = comp_states[lo + i]
             V[s] = x[i]
@@ -333,11 +352,78 @@ def scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, start, pos, de
     return nc
 
 
+@numba.njit(cache=True)
+def _leaks(indptr, indices, data, comp_ptr, comp_states, q, pos):
+    """Whether component q loses probability mass: an edge to another component or a row
+    whose entries sum below 1 (discounting, or a substochastic row)."""
+    lo = comp_ptr[q]
+    hi = comp_ptr[q + 1]
+    for i in range(lo, hi):
+        pos[comp_states[i]] = 1
+    leak = False
+    for i in range(lo, hi):
+        s = comp_states[i]
+        mass = 0.0
+        for e in range(indptr[s], indptr[s + 1]):
+            mass += data[e]
+            if pos[indices[e]] < 0:
+                leak = True
+        if mass < 1.0 - 1e-12:
+            leak = True
+    for i in range(lo, hi):
+        pos[comp_states[i]] = -1
+    return leak
+
+
+@numba.njit(cache=True)
+def _block(indptr, indices, data, b, comp_ptr, comp_states, V, q, pos):
+    """Component q's system as COO (local indices, identity included) and right-hand side
+    (b plus the flows to the components already solved). O(the component's entries)."""
+    lo = comp_ptr[q]
+    size = comp_ptr[q + 1] - lo
+    cnt = size
+    for i in range(size):
+        pos[comp_states[lo + i]] = i
+    for i in range(size):
+        s = comp_states[lo + i]
+        for e in range(indptr[s], indptr[s + 1]):
+            if pos[indices[e]] >= 0:
+                cnt += 1
+    rows = np.empty(cnt, np.int64)
+    cols = np.empty(cnt, np.int64)
+    vals = np.empty(cnt)
+    rhs = np.empty(size)
+    k = 0
+    for i in range(size):
+        s = comp_states[lo + i]
+        rows[k] = i
+        cols[k] = i
+        vals[k] = 1.0
+        k += 1
+        acc = b[s]
+        for e in range(indptr[s], indptr[s + 1]):
+            j = indices[e]
+            if pos[j] >= 0:
+                rows[k] = i
+                cols[k] = pos[j]
+                vals[k] = -data[e]
+                k += 1
+            else:
+                acc += data[e] * V[j]
+        rhs[i] = acc
+    for i in range(size):
+        pos[comp_states[lo + i]] = -1
+    return rows, cols, vals, rhs, comp_states[lo:lo + size]
+
+
 def evaluate_scc(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, b: np.ndarray,
-                 V: np.ndarray, dense_block: int = DENSE_BLOCK) -> None:
-    """V <- the solution of V = b + (gamma P) V for a CSR gamma P with no closed class
-    (a proper policy, or gamma < 1): components in topological order, small ones compiled
-    and dense, large ones by a sparse LU of their block."""
+                 V: np.ndarray, dense_block: int = DENSE_BLOCK) -> bool:
+    """V <- the solution of V = b + (gamma P) V for a CSR gamma P: components in topological
+    order, small ones compiled (profile elimination), larger ones by a sparse LU of their
+    block (SuperLU, one call each).
+
+    Returns False (V partly written) when P has a closed class: a set of states the chain
+    never leaves with no discounting, i.e. an improper policy at gamma = 1."""
     import scipy.sparse.linalg as spla
 
     n = V.shape[0]
@@ -345,22 +431,18 @@ def evaluate_scc(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, b: n
     pos = np.full(n, -1, np.int64)
     nc = comp_ptr.shape[0] - 1
     q = 0
-    G = None
     while q < nc:
         q = scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, q, pos, dense_block)
+        if q < 0:
+            return False
         if q == nc:
             break
-        if G is None:
-            G = sp.csr_matrix((data, indices, indptr), shape=(n, n))
-        states = np.sort(comp_states[comp_ptr[q]:comp_ptr[q + 1]])
-        inside = np.zeros(n, bool)
-        inside[states] = True
-        rows = G[states]
-        block = rows[:, states]
-        rhs = b[states] + rows[:, ~inside] @ V[~inside]
-        A = sp.identity(states.size, format="csc") - block.tocsc()
+        rows, cols, vals, rhs, states = _block(indptr, indices, data, b, comp_ptr,
+                                               comp_states, V, q, pos)
+        A = sp.csc_matrix((vals, (rows, cols)), shape=(states.shape[0], states.shape[0]))
         V[states] = spla.splu(A).solve(rhs)
         q += 1
+    return True
 
 
 @numba.njit(cache=True)
@@ -457,13 +539,19 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
             if swept < chunk or np.count_nonzero(before != policy) <= n // 1000:
                 break
     for it in range(1, max_iter + 1):
-        if gamma == 1.0:
+        # Evaluate; a closed class (an improper policy at gamma = 1: the first policy, or an
+        # improvement on a model with a non-negative known reward) is repaired (ramrl's
+        # make_proper) and the policy evaluated again; trapped states mean a fallback.
+        for attempt in range(2):
+            indptr, indices, data, b = policy_system(policy, kappa, eta, t, reward, term,
+                                                     term_value, gamma, known, r_max, trapped)
+            if evaluate_scc(indptr, indices, data, b, x):
+                break
+            if gamma != 1.0 or attempt == 1:
+                return False, it, trapped
             trapped = repair_proper(policy, kappa, eta, t, term, known)
             if trapped.any():
                 return False, it, trapped
-        indptr, indices, data, b = policy_system(policy, kappa, eta, t, reward, term,
-                                                 term_value, gamma, known, r_max, trapped)
-        evaluate_scc(indptr, indices, data, b, x)
         ram_backup(x, kappa, eta, t, reward, term, term_value, gamma, known, r_max, Q)
         if not improve_policy(Q, policy, term, trapped, tie_tol):
             V[:] = x
