@@ -103,3 +103,17 @@ def test_solve_uses_it_above_the_threshold_and_agrees(monkeypatch):
     live = ~ram.terminal_states
     np.testing.assert_array_equal(ramrl.ties(plan.Q)[live], ramrl.ties(ref.Q)[live])
     np.testing.assert_allclose(plan.V[live], ref.V[live], atol=1e-10)
+
+
+@settings(max_examples=40, deadline=None)
+@given(n=st.integers(1, 60), density=st.floats(0.0, 0.2), seed=st.integers(0, 10_000))
+def test_reverse_bfs_reaches_what_scipy_reaches(n, density, seed):
+    from ramrl.planning.evaluation import _reach_backward
+
+    indptr, indices = random_graph(n, density, seed)
+    sources = np.random.default_rng(seed).random(n) < 0.1
+    order, seen = iterative.reverse_bfs(indptr, indices, sources)
+    G = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(n, n))
+    np.testing.assert_array_equal(seen, _reach_backward(G, sources))
+    assert sorted(order.tolist()) == np.flatnonzero(seen).tolist()
+    assert set(order[:sources.sum()].tolist()) == set(np.flatnonzero(sources).tolist())

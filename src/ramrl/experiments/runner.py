@@ -37,6 +37,7 @@ from ramrl.agents import MetRAMRmax, QLearning, RAMRmax, Rmax
 from ramrl.agents.q_learning import q_act, q_update
 from ramrl.agents.ram_rmax import greedy_action, ram_rmax_step, ram_rmax_step_exact
 from ramrl.errors import ConfigError, ValidationError
+from ramrl.planning import iterative
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL
 from ramrl.ram import RAM
 
@@ -160,6 +161,11 @@ def policy_value(ram: RAM, Q: np.ndarray, start: int, gamma: float = 1.0) -> flo
     tied = ties(Q)
     W = tied / tied.sum(axis=1, keepdims=True)
     arr = _ram_arrays(ram, None, None, None)
+    if ram.n_states > iterative.ITERATIVE_MIN:
+        eta_safe = np.where(arr.eta < 0, np.arange(ram.n_states)[:, None], arr.eta)
+        v = iterative.tie_policy_value(W, int(start), (arr.kappa, eta_safe, arr.t, arr.reward,
+                                                       arr.term, arr.term_value), float(gamma))
+        return _checked_value(v, arr, float(gamma))
     if ram.n_states > DENSE_MAX:
         return _policy_value_sparse(W, int(start), arr, float(gamma))
     return float(_policy_value_dense(W, int(start), arr.kappa, arr.eta, arr.t, arr.reward,
@@ -174,7 +180,6 @@ def _policy_value_sparse(W, start, arr, gamma):
     import scipy.sparse.linalg as spla
 
     from ramrl.planning.evaluation import _reach_backward
-    from ramrl.planning.iterative import ITERATIVE_MIN, evaluate_scc
 
     n, l = arr.eta.shape
     live = ~arr.term
@@ -199,20 +204,18 @@ def _policy_value_sparse(W, start, arr, gamma):
         keep_rows = sp.diags((~bad).astype(np.float64))
         P = keep_rows @ P
         b = np.where(bad, 0.0, b)
-    if n > ITERATIVE_MIN:
-        # No factorization at this size: component-wise solves (ramrl.planning.iterative).
-        P = P.tocsr()
-        V = np.zeros(n)
-        evaluate_scc(P.indptr.astype(np.int64), P.indices.astype(np.int64),
-                     gamma * P.data, b, V)
-    else:
-        A = (sp.identity(n, format="csc") - gamma * P).tocsc()
-        try:
-            V = spla.splu(A).solve(b)
-        except RuntimeError:            # singular to working precision
-            return float("nan")
+    A = (sp.identity(n, format="csc") - gamma * P).tocsc()
+    try:
+        V = spla.splu(A).solve(b)
+    except RuntimeError:            # singular to working precision
+        return float("nan")
+    return _checked_value(float(V[start]), arr, gamma)
+
+
+def _checked_value(v: float, arr, gamma: float) -> float:
+    """NaN for a value that no policy can have (non-finite, or above every terminal value
+    at gamma = 1: a solve that was singular to working precision)."""
     top = float(arr.term_value[arr.term].max()) if arr.term.any() else -np.inf
-    v = float(V[start])
     if not np.isfinite(v) or (gamma == 1.0 and np.isfinite(top)
                               and v > top + 1e-9 * max(1.0, abs(top))):
         return float("nan")

@@ -27,13 +27,13 @@ from __future__ import annotations
 import numba
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse import csgraph
 
 from ramrl._linalg import solve_mmatrix_profile
 from ramrl.planning.kernels import fold_known, improve_policy, ram_backup, repair_proper
 
-__all__ = ["ITERATIVE_MIN", "SWEEP_RESIDUAL_TOL", "exit_order", "gauss_seidel",
-           "iterative_policy_iteration", "policy_system"]
+__all__ = ["DENSE_BLOCK", "ITERATIVE_MIN", "SWEEP_RESIDUAL_TOL", "evaluate_scc", "exit_order",
+           "gauss_seidel", "iterative_policy_iteration", "policy_system", "reverse_bfs",
+           "tarjan_scc", "tie_policy_value", "union_graph", "value_order"]
 
 #: Above this many states, :func:`ramrl.solve`, RAM-Rmax's replanner and the runner's
 #: policy value evaluate by sweeps instead of a sparse LU. The robot's 60x60x16 setting
@@ -96,16 +96,8 @@ def policy_system(policy, kappa, eta, t, reward, term, term_value, gamma, known,
 def exit_order(indptr: np.ndarray, indices: np.ndarray, fixed: np.ndarray) -> np.ndarray:
     """States by breadth-first distance to a fixed (exit) row along reversed edges; states
     that reach no exit come last, in index order. An (n,) int64 permutation."""
-    n = fixed.shape[0]
-    adj = sp.csr_matrix((np.ones(indices.shape[0], np.int8), indices, indptr), shape=(n, n))
-    rev = sp.bmat([[adj.T.tocsr(), None],
-                   [sp.csr_matrix(fixed.astype(np.int8)[None, :]), None]], format="csr")
-    rev = sp.csr_matrix((rev.data, rev.indices, rev.indptr), shape=(n + 1, n + 1))
-    order = csgraph.breadth_first_order(rev, n, directed=True, return_predecessors=False)
-    order = order[1:].astype(np.int64)          # drop the super-source
-    if order.shape[0] < n:
-        seen = np.zeros(n, bool)
-        seen[order] = True
+    order, seen = reverse_bfs(indptr, indices, fixed)
+    if order.shape[0] < fixed.shape[0]:
         order = np.concatenate([order, np.flatnonzero(~seen).astype(np.int64)])
     return order
 
@@ -119,32 +111,68 @@ def value_order(V: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def union_graph(kappa, eta, t, term, known):
-    """CSR of the support of every known action's transitions (duplicates allowed)."""
+    """CSR of the states each state can move to under some known action (at most one entry
+    per outcome slot; self-loops left out)."""
     n, l = eta.shape
     m = t.shape[1]
     indptr = np.zeros(n + 1, np.int64)
-    for s in range(n):
-        cnt = 0
-        if not term[s]:
-            c = kappa[s]
-            for a in range(m):
-                if known[c, a]:
-                    for o in range(l):
-                        if t[c, a, o] > 0.0:
+    for pass_ in range(2):
+        if pass_ == 1:
+            indices = np.empty(indptr[n], np.int64)
+        for s in range(n):
+            cnt = 0
+            if not term[s]:
+                c = kappa[s]
+                for o in range(l):
+                    if eta[s, o] == s:
+                        continue
+                    for a in range(m):
+                        if known[c, a] and t[c, a, o] > 0.0:
+                            if pass_ == 1:
+                                indices[indptr[s] + cnt] = eta[s, o]
                             cnt += 1
-        indptr[s + 1] = indptr[s] + cnt
-    indices = np.empty(indptr[n], np.int64)
-    for s in range(n):
-        pos = indptr[s]
-        if not term[s]:
-            c = kappa[s]
-            for a in range(m):
-                if known[c, a]:
-                    for o in range(l):
-                        if t[c, a, o] > 0.0:
-                            indices[pos] = eta[s, o]
-                            pos += 1
+                            break
+            if pass_ == 0:
+                indptr[s + 1] = indptr[s] + cnt
     return indptr, indices
+
+
+@numba.njit(cache=True)
+def reverse_bfs(indptr, indices, sources):
+    """States that can reach a source (a path of length >= 0 along the CSR's edges), in
+    breadth-first order of their distance to the sources; and the (n,) reached mask."""
+    n = indptr.shape[0] - 1
+    rptr = np.zeros(n + 1, np.int64)
+    for e in range(indptr[n]):
+        rptr[indices[e] + 1] += 1
+    for j in range(n):
+        rptr[j + 1] += rptr[j]
+    ridx = np.empty(indptr[n], np.int64)
+    fill = rptr[:n].copy()
+    for s in range(n):
+        for e in range(indptr[s], indptr[s + 1]):
+            j = indices[e]
+            ridx[fill[j]] = s
+            fill[j] += 1
+    seen = np.zeros(n, np.bool_)
+    queue = np.empty(n, np.int64)
+    tail = 0
+    for s in range(n):
+        if sources[s]:
+            seen[s] = True
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        j = queue[head]
+        head += 1
+        for e in range(rptr[j], rptr[j + 1]):
+            s = ridx[e]
+            if not seen[s]:
+                seen[s] = True
+                queue[tail] = s
+                tail += 1
+    return queue[:tail].copy(), seen
 
 
 @numba.njit(cache=True)
@@ -557,3 +585,70 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
             V[:] = x
             return True, it, trapped
     return False, max_iter, trapped
+
+
+@numba.njit(cache=True)
+def tie_policy_system(W, kappa, eta, t, reward, term, term_value, gamma, drop):
+    """CSR of gamma P_W and b for the stochastic policy W (n, m) on the true model; rows of
+    terminal states and of ``drop`` states are fixed (b = terminal value, or 0)."""
+    n, l = eta.shape
+    m = W.shape[1]
+    indptr = np.zeros(n + 1, np.int64)
+    for s in range(n):
+        cnt = 0
+        if not term[s] and not drop[s]:
+            c = kappa[s]
+            for o in range(l):
+                p = 0.0
+                for a in range(m):
+                    p += W[s, a] * t[c, a, o]
+                if p > 0.0:
+                    cnt += 1
+        indptr[s + 1] = indptr[s] + cnt
+    indices = np.empty(indptr[n], np.int64)
+    data = np.empty(indptr[n])
+    b = np.zeros(n)
+    for s in range(n):
+        if term[s]:
+            b[s] = term_value[s]
+            continue
+        if drop[s]:
+            continue
+        c = kappa[s]
+        acc = 0.0
+        for a in range(m):
+            acc += W[s, a] * reward[c, a]
+        b[s] = acc
+        k = indptr[s]
+        for o in range(l):
+            p = 0.0
+            for a in range(m):
+                p += W[s, a] * t[c, a, o]
+            if p > 0.0:
+                indices[k] = eta[s, o]
+                data[k] = gamma * p
+                k += 1
+    return indptr, indices, data, b
+
+
+def tie_policy_value(W: np.ndarray, start: int, arrays: tuple, gamma: float) -> float:
+    """The value from ``start`` of the stochastic policy W on the true model, without a
+    factorization (the runner's policy value above ITERATIVE_MIN states): NaN when, at
+    gamma = 1, the policy may never terminate from ``start``. ``arrays`` = (kappa,
+    eta_safe, t, reward, term, term_value)."""
+    kappa, eta, t, reward, term, term_value = arrays
+    n = kappa.shape[0]
+    drop = np.zeros(n, bool)
+    if gamma == 1.0:
+        indptr, indices, _, _ = tie_policy_system(W, kappa, eta, t, reward, term, term_value,
+                                                  gamma, drop)
+        _, can_end = reverse_bfs(indptr, indices, term)
+        _, drop = reverse_bfs(indptr, indices, ~can_end)
+        if drop[start]:
+            return float("nan")
+    indptr, indices, data, b = tie_policy_system(W, kappa, eta, t, reward, term, term_value,
+                                                 gamma, drop)
+    V = np.zeros(n)
+    if not evaluate_scc(indptr, indices, data, b, V):
+        return float("nan")
+    return float(V[start])
