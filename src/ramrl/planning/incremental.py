@@ -87,6 +87,9 @@ GMRES_MAX = 30
 #: Measured at n = 10^5 after a count change: 25 sweeps (0.36 s) then 1-2 evaluations
 #: (0.07 s each) against 1-2 evaluations alone.
 WARM_VI_SWEEPS = 0
+#: Full solves (knownness changes, failed warm solves) below ITERATIVE_MIN by policy
+#: iteration with component-wise evaluations instead of GMRES / fresh LUs per evaluation.
+COMPONENT_FULL_SOLVES = True
 
 
 # ---------------------------------------------------------------------------------------
@@ -636,6 +639,24 @@ class ExactReplanner:
                 z_last[:] = z
                 return True, iters
             return self._fallback(policy, t, known, Q, V, z, z_last, structure, max_iter)
+        if COMPONENT_FULL_SOLVES and self.lu is not None:
+            # Policy iteration from the last policy with component-wise exact evaluations
+            # (ramrl.planning.iterative), then one factorization of the new policy's matrix
+            # for the warm layer's preconditioner and the certificate data.
+            self.full += 1
+            arrays = (kappa, eta, t, self.reward, term, self.term_value, known, self.r_max)
+            x = V.copy()
+            ok, iters, trapped = iterative_policy_iteration(
+                policy, x, Q, arrays, self.gamma, self.tie_tol, max_iter, vi_sweeps=0)
+            if ok:
+                V[:] = x
+                self._factorize(policy, t, known)
+                finish_snapshot(self.cert, t, Q, V, self.H, policy, kappa, eta, known, term,
+                                self.tie_tol, self.cert[9][1])
+                z_last[:] = z
+                self.valid = True
+                return True, iters
+            self.full -= 1                  # counted again by the LU path below
         trapped = (repair_proper(policy, kappa, eta, t, term, known) if self.gamma == 1.0
                    else np.zeros(self.n, bool))
         self.full += 1
