@@ -3,7 +3,8 @@
 Usage (from the repo root)::
 
     .venv/bin/python benchmarks/bench_scaling.py --old /path/to/old/src [--seeds 3]
-        [--sizes 9 19 38 100] [--budget-s 60] [--json out.json]
+        [--sizes 9 19 38 100] [--budget-s 60] [--replans every on-known doubling]
+        [--json out.json]
 
 Worlds: ``benchmarks/_worlds.py`` (an N x N room, random thin walls, rows of pits with
 gaps, start top-right, goal bottom-left, step reward -1/(4L)); n = N^2, seed 0 layout.
@@ -89,6 +90,8 @@ def main(argv=None) -> int:
     p.add_argument("--seeds", type=int, default=3)
     p.add_argument("--budget-s", type=float, default=60.0)
     p.add_argument("--old-budget-s", type=float, default=None)
+    p.add_argument("--replans", nargs="+", default=["every", "on-known", "doubling"],
+                   help="schedules of the new code to run (the old code runs 'every')")
     p.add_argument("--json")
     args = p.parse_args(argv)
     if args.one:
@@ -97,7 +100,7 @@ def main(argv=None) -> int:
         return 0
     results = []
     for N in args.sizes:
-        confs = [("new", r) for r in ("every", "on-known", "doubling")]
+        confs = [("new", r) for r in args.replans]
         if args.old:
             confs.insert(0, ("old", "every"))
         for code, replan in confs:
