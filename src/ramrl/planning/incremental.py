@@ -71,7 +71,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from ramrl.planning.iterative import ITERATIVE_MIN, iterative_policy_iteration
+from ramrl.planning.iterative import ITERATIVE_MIN, iterative_policy_iteration, policy_system
 from ramrl.planning.kernels import improve_policy, ram_backup, repair_proper
 
 __all__ = ["GMRES_MAX", "RESIDUAL_TOL", "ExactReplanner"]
@@ -95,45 +95,6 @@ COMPONENT_FULL_SOLVES = True
 # ---------------------------------------------------------------------------------------
 # Kernels
 # ---------------------------------------------------------------------------------------
-
-
-@numba.njit(cache=True)
-def _policy_system(policy, kappa, eta, t, reward, term, term_value, gamma, known, r_max):
-    """COO of A = I - gamma P_pi (fixed rows: identity) and b; fixed = terminal or unknown."""
-    n, l = eta.shape
-    cnt = n
-    for s in range(n):
-        c = kappa[s]
-        if not term[s] and known[c, policy[s]]:
-            for o in range(l):
-                if t[c, policy[s], o] > 0.0:
-                    cnt += 1
-    rows = np.empty(cnt, np.int64)
-    cols = np.empty(cnt, np.int64)
-    vals = np.empty(cnt)
-    b = np.empty(n)
-    pos = 0
-    for s in range(n):
-        rows[pos] = s
-        cols[pos] = s
-        vals[pos] = 1.0
-        pos += 1
-        c = kappa[s]
-        a = policy[s]
-        if term[s]:
-            b[s] = term_value[s]
-        elif not known[c, a]:
-            b[s] = r_max
-        else:
-            b[s] = reward[c, a]
-            for o in range(l):
-                p = t[c, a, o]
-                if p > 0.0:
-                    rows[pos] = s
-                    cols[pos] = eta[s, o]
-                    vals[pos] = -gamma * p
-                    pos += 1
-    return rows, cols, vals, b
 
 
 @numba.njit(cache=True)
@@ -572,10 +533,11 @@ class ExactReplanner:
     # -- factorization -----------------------------------------------------------------
     def _factorize(self, policy, t, known):
         start = time.perf_counter()
-        rows, cols, vals, b = _policy_system(policy, self.kappa, self.eta, t, self.reward,
-                                             self.term, self.term_value, self.gamma, known,
-                                             self.r_max)
-        A = sp.csc_matrix((vals, (rows, cols)), shape=(self.n, self.n))
+        indptr, indices, data, b = policy_system(policy, self.kappa, self.eta, t, self.reward,
+                                                 self.term, self.term_value, self.gamma, known,
+                                                 self.r_max, np.zeros(self.n, np.bool_))
+        A = (sp.identity(self.n, format="csc")
+             - sp.csr_matrix((data, indices, indptr), shape=(self.n, self.n))).tocsc()
         lu = spla.splu(A, permc_spec="COLAMD")
         L = sp.tril(lu.L, -1, format="csc")
         U = lu.U.tocsc()
