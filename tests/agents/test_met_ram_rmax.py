@@ -273,3 +273,162 @@ def test_runner_kind_and_wrapper_features():
         RAMWrapper(ramrl.envs.GridWorldEnv(SMALL_ICE), kappa=None, eta=ram.eta,
                    reward=ram.reward[ram.kappa], terminal=ram.terminal_states,
                    features=-np.ones((ram.n_states, 1), dtype=int))
+
+
+# -- outcome groups (the test's coarser statistic) ----------------------------------------
+def test_identity_groups_change_nothing():
+    """Every outcome its own group is the default: the same actions and statistics."""
+    env = gym.make("ramrl/MarbleMazeIce-v0")
+    ram = env.unwrapped.ram
+    feats, names = get_features(env)
+    a = MetRAMRmax.from_ram(ram, feats, names, r_max=1.0, M=5, seed=3)
+    b = MetRAMRmax.from_ram(ram, feats, names, r_max=1.0, M=5, seed=3,
+                            outcome_groups=np.arange(ram.n_outcomes))
+    assert _trace("ramrl/MarbleMazeIce-v0", a, 1500, 4) == _trace(
+        "ramrl/MarbleMazeIce-v0", b, 1500, 4)
+    np.testing.assert_allclose(a.llr_, b.llr_)
+    np.testing.assert_array_equal(a.eliminated_step_, b.eliminated_step_)
+
+
+def test_groups_decide_what_the_test_can_see():
+    """States 0 and 1 differ only in which of outcomes 0 and 1 they take. Grouped
+    {0, 1} | {2} the test cannot tell them apart (the pooled {} survives, and the two agree
+    on the grouped prediction, so pairs become known); grouped {0} | {1, 2} it eliminates
+    {} after about beta / ln 2 disagreeing samples, as ungrouped does."""
+    eta = np.tile(np.arange(3), (3, 1))          # outcome o leads to state o
+    reward, terminal = np.full((3, 1), -0.1), np.zeros(3, dtype=bool)
+    feats = np.array([[0], [1], [0]])
+
+    def run(groups):
+        agent = MetRAMRmax(eta, reward, terminal, feats, r_max=0.0, M=3, gamma=0.9,
+                           hypotheses=[(0,), ()], challenger=False, seed=0,
+                           outcome_groups=groups)
+        agent.begin_episode(0)
+        for step in range(60):
+            s = step % 2
+            agent.observe(s, 0, -0.1, s, False, False)
+        return agent
+
+    blind = run([0, 0, 1])
+    assert blind.survivors_.all() and blind.known_join_.all()
+    assert blind.n_groups_ == 2 and blind.sel_counts_.shape[-1] == 2
+    sharp = run([0, 1, 1])
+    assert sharp.eliminated_step_[1] > 0 and sharp.survivors_[0]
+    # Fewer groups, a sharper forecaster (KT over 2 groups, not 3 outcomes): no later.
+    assert sharp.eliminated_step_[1] <= run(None).eliminated_step_[1]
+
+
+def test_bad_outcome_groups():
+    eta, reward, terminal = chain_world()
+    for groups, match in (([0, 1], "outcome_groups"), ([0, 2, 2], "group 1 has no outcome"),
+                          ([0, -1, 1], "outcome_groups"), ([0.5, 0, 1], "outcome_groups")):
+        with pytest.raises((ValidationError, ShapeError), match=match):
+            MetRAMRmax(eta, reward, terminal, FEATS, r_max=0.0, gamma=0.9,
+                       outcome_groups=groups)
+
+
+def test_grouped_checkpoint_round_trip(tmp_path):
+    eta, reward, terminal = chain_world()
+    kw = dict(r_max=0.0, gamma=0.9, M=3, outcome_groups=[0, 1, 1], seed=5)
+    agent = MetRAMRmax(eta, reward, terminal, FEATS, **kw)
+    rng = np.random.default_rng(0)
+    agent.begin_episode(0)
+    for _ in range(50):
+        s, o = int(rng.integers(8)), int(rng.integers(3))
+        agent.observe(s, 0, -0.1, int(eta[s, o]), False, False)
+    agent.save(tmp_path / "a.npz")
+    other = MetRAMRmax(eta, reward, terminal, FEATS, **kw)
+    other.load(tmp_path / "a.npz")
+    np.testing.assert_array_equal(other._gcounts, agent._gcounts)
+    np.testing.assert_array_equal(other.known_join_, agent.known_join_)
+    np.testing.assert_array_equal(other.armed_, agent.armed_)
+
+
+# -- a prior (issue 14 item 2) --------------------------------------------------------------
+def _ice_prior(samples):
+    from ramrl.agents.type_model import TypeModel
+
+    env = gym.make("ramrl/MarbleMazeIce-v0")
+    return env, TypeModel.from_ram(env.unwrapped.ram, samples, source="truth")
+
+
+def test_prior_goes_to_the_hypotheses_whose_types_carry_one_name():
+    """The prior's counts seed a hypothesis' type iff all its live states have one prior
+    type name: {surface} (the true partition) and its refinements everywhere, {} (walls
+    only) only on the wall patterns that never occur on ice."""
+    env, prior = _ice_prior(10)
+    ram = env.unwrapped.ram
+    feats, names = get_features(env)
+    agent = MetRAMRmax.from_ram(ram, feats, names, r_max=1.0, M=5, D=2, seed=0,
+                                prior=prior, prior_weight=0.5)
+    live = ~ram.terminal_states
+    for h, S in enumerate(agent.hypotheses_):
+        seeded = agent.pseudo_[h].sum(axis=(1, 2)) > 0
+        types = np.unique(agent._kappa_h[h, live])
+        kh = agent._kappa_h[h, live]
+        names_of = {c: {ram.type_names[k] for k in ram.kappa[live][kh == c]} for c in types}
+        for c in types:
+            assert seeded[c] == (len(names_of[c]) == 1), (S, c)
+        if 0 in S:                                     # {surface} and its refinements
+            assert seeded[types].all()
+            np.testing.assert_allclose(agent.pseudo_[h].sum(axis=2)[types], 5.0)
+        if S == ():                       # wall patterns that occur on dry and ice cells
+            assert not seeded[types].all()
+
+
+def test_prior_with_the_true_hypothesis_is_ram_rmax_with_the_prior():
+    """With {surface} the only hypothesis, MetRAMRmax from a prior chooses exactly the
+    actions of RAM-Rmax from the same prior (known from step 1 iff w z_prior >= M)."""
+    env, prior = _ice_prior(6)
+    ram = env.unwrapped.ram
+    feats, names = get_features(env)
+    ram_rmax = RAMRmax.from_ram(ram, r_max=1.0, M=5, seed=2, prior=prior,
+                                detect_changes=False)
+    met = MetRAMRmax.from_ram(ram, feats, names, r_max=1.0, M=5, seed=2, prior=prior,
+                              hypotheses=[("surface",)], challenger=False)
+    assert met.known_pairs_ == met.pairs_ and met.plan_calls_ == 1
+    np.testing.assert_allclose(met.Q_, ram_rmax.Q_)
+    assert _trace("ramrl/MarbleMazeIce-v0", ram_rmax, 600, 4) == _trace(
+        "ramrl/MarbleMazeIce-v0", met, 600, 4)
+    # A weight too small for M leaves every pair unknown at the start.
+    weak = MetRAMRmax.from_ram(ram, feats, names, r_max=1.0, M=5, seed=2, prior=prior,
+                               prior_weight=0.5, hypotheses=[("surface",)])
+    assert weak.known_pairs_ == 0
+
+
+def test_prior_with_all_hypotheses_still_waits_for_the_test():
+    """With D = 1 the walls-only {} gets no prior, so pairs stay unknown until the test has
+    eliminated it (the every-survivor rule); the prior only speeds up {surface}."""
+    env, prior = _ice_prior(50)
+    ram = env.unwrapped.ram
+    feats, names = get_features(env)
+    agent = MetRAMRmax.from_ram(ram, feats, names, r_max=1.0, M=5, seed=0, prior=prior)
+    assert agent.known_pairs_ < agent.pairs_
+    run_episodes(env, agent, 10, env_seed=1)
+    assert agent.hypothesis_names(agent.best_hypothesis_) == ("surface",)
+
+
+def test_prior_bad_input(tmp_path):
+    env, prior = _ice_prior(10)
+    ram = env.unwrapped.ram
+    feats, names = get_features(env)
+    base = dict(r_max=1.0, M=5, prior=prior)
+    with pytest.raises(ValidationError, match="prior_type_names"):
+        MetRAMRmax(ram.eta, ram.reward[ram.kappa], ram.terminal_states, feats, **base)
+    with pytest.raises(ValidationError, match="of length 3"):
+        MetRAMRmax(ram.eta, ram.reward[ram.kappa], ram.terminal_states, feats, **base,
+                   prior_type_names=["a", "b", "c"])
+    with pytest.raises(ValidationError, match="no type of the target"):
+        MetRAMRmax.from_ram(ram, feats, names, **base,
+                            prior_type_names=["nowhere"] * ram.n_states)
+    with pytest.raises(ValidationError, match="prior_weight"):
+        MetRAMRmax.from_ram(ram, feats, names, **{**base, "prior_weight": 0.0})
+    # A prior file works like the object, and a checkpoint carries its effect.
+    prior.save(tmp_path / "p.npz")
+    a = MetRAMRmax.from_ram(ram, feats, names, **{**base, "prior": tmp_path / "p.npz"},
+                            seed=1)
+    a.save(tmp_path / "a.npz")
+    b = MetRAMRmax.from_ram(ram, feats, names, r_max=1.0, M=5, seed=1)
+    b.load(tmp_path / "a.npz")
+    np.testing.assert_array_equal(a.counts_, b.counts_)
+    np.testing.assert_array_equal(a.known_join_, b.known_join_)

@@ -103,10 +103,12 @@ from __future__ import annotations
 import itertools
 import math
 import numbers
+import os
 import time
 from collections.abc import Sequence
 from typing import Any, ClassVar, Literal
 
+import numba
 import numpy as np
 
 from ramrl import _validate as v
@@ -119,6 +121,7 @@ from ramrl.agents.base import (
     check_scalar_range,
 )
 from ramrl.agents.ram_rmax import greedy_action
+from ramrl.agents.type_model import TypeModel, as_type_model
 from ramrl.errors import ShapeError, StateError, ValidationError
 from ramrl.planning.kernels import ram_backup, ram_solve_dense, ram_value_iteration
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL, policy_iteration
@@ -186,6 +189,188 @@ def _canonical(hyps: list[tuple[int, ...]]) -> str:
     return ";".join("+".join(map(str, S)) if S else "-" for S in hyps)
 
 
+def _group_matrix(groups: np.ndarray, G: int) -> np.ndarray:
+    """(l, G) 0/1: outcome o belongs to test group groups[o]."""
+    out = np.zeros((groups.size, G))
+    out[np.arange(groups.size), groups] = 1.0
+    return out
+
+
+@numba.njit(cache=True)
+def _xlogx1(x):
+    return x * math.log(x) if x > 0.0 else 0.0
+
+
+@numba.njit(cache=True)
+def _met_test(s, a, match_g, add_g, alive, challenger, kappa_h, gcounts, z, state_gcounts,
+              state_z, possible_g, M, epsilon, sel_counts, sel_z, armed, log_forecast,
+              log_max_lik, disagreements, beta, eliminated_step, step):
+    """The elimination test of the module docstring on one sample, in the outcome groups
+    (compiled; the loop over ordered pairs of predicting hypotheses). Returns True if a
+    hypothesis was eliminated."""
+    H = kappa_h.shape[0]
+    G = match_g.size
+    na = alive.size
+    nc = na + (1 if challenger else 0)
+    P = np.empty((nc, G))
+    lq = np.empty(nc)
+    who = np.empty(nc, dtype=np.int64)
+    n_poss = 0.0
+    for g in range(G):
+        n_poss += possible_g[s, g]
+    npred = 0
+    for e in range(nc):
+        if e < na:
+            h = alive[e]
+            c = kappa_h[h, s]
+            zz = z[h, c, a]
+        else:
+            h = H
+            c = 0
+            zz = state_z[s, a]
+        if zz < M:
+            continue
+        qsum = 0.0
+        for g in range(G):
+            cg = gcounts[h, c, a, g] if e < na else state_gcounts[s, a, g]
+            P[npred, g] = cg / zz
+            if match_g[g] > 0.0:
+                qsum += (cg + 0.5 * possible_g[s, g]) / (zz + 0.5 * n_poss)
+        lq[npred] = math.log(qsum)
+        who[npred] = h
+        npred += 1
+    if npred < 2:
+        return False
+    selected = False
+    for x in range(npred):
+        i = who[x]
+        if i == H:                     # the challenger is never the tested i
+            continue
+        ctx = kappa_h[i, s]
+        for y in range(npred):
+            if x == y:
+                continue
+            j = who[y]
+            if not armed[i, j, ctx, a]:
+                d = 0.0
+                for g in range(G):
+                    d += abs(P[x, g] - P[y, g])
+                if d <= epsilon:
+                    continue
+                armed[i, j, ctx, a] = True
+            gain = 0.0
+            for g in range(G):
+                if add_g[g] > 0.0:
+                    c0 = sel_counts[i, j, ctx, a, g]
+                    gain += _xlogx1(c0 + add_g[g]) - _xlogx1(c0)
+                    sel_counts[i, j, ctx, a, g] = c0 + add_g[g]
+            z0 = sel_z[i, j, ctx, a]
+            gain -= _xlogx1(z0 + 1.0) - _xlogx1(z0)
+            sel_z[i, j, ctx, a] = z0 + 1.0
+            log_max_lik[i, j] += gain
+            log_forecast[i, j] += lq[y]
+            disagreements[i, j] += 1.0
+            selected = True
+    if not selected:
+        return False
+    out = False
+    for x in range(na):
+        i = alive[x]
+        for y in range(nc):
+            j = alive[y] if y < na else H
+            if log_forecast[i, j] - log_max_lik[i, j] >= beta:
+                eliminated_step[i] = step
+                out = True
+                break
+    return out
+
+
+@numba.njit(cache=True)
+def _met_count(s, a, add, add_g, kappa_h, counts, z, gcounts, state_counts, state_z,
+               state_gcounts, grouped):
+    """Lines 8-10 for every hypothesis and the per-state model (compiled)."""
+    H = kappa_h.shape[0]
+    for h in range(H):
+        c = kappa_h[h, s]
+        for o in range(add.size):
+            counts[h, c, a, o] += add[o]
+        z[h, c, a] += 1.0
+        if grouped:
+            for g in range(add_g.size):
+                gcounts[h, c, a, g] += add_g[g]
+    for o in range(add.size):
+        state_counts[s, a, o] += add[o]
+    state_z[s, a] += 1.0
+    if grouped:
+        for g in range(add_g.size):
+            state_gcounts[s, a, g] += add_g[g]
+
+
+@numba.njit(cache=True)
+def _met_refresh(a, rep, alive, finest, kappa_h, counts, z, gcounts, state_counts, state_z,
+                 M, epsilon, term_join, t_join, known_join, only):
+    """t and known of action a for the join classes (lines 13-14 with the * rule),
+    compiled. ``only``: rewrite t only for the classes whose finest-survivor type is
+    ``only`` (in fallback: the class of state ``only``); -1: every class. Returns
+    (knownness changed, a touched class is or was known)."""
+    K = rep.size
+    na = alive.size
+    G = gcounts.shape[3]
+    l = counts.shape[3]
+    pmax = np.empty(G)
+    pmin = np.empty(G)
+    changed = False
+    touched_known = False
+    for r in range(K):
+        s = rep[r]
+        if finest < 0:
+            zz = state_z[s, a]
+            known = zz >= M
+            touched = only < 0 or s == only
+            if touched and zz > 0.0:
+                for o in range(l):
+                    t_join[r, a, o] = state_counts[s, a, o] / zz
+        else:
+            known = True
+            for x in range(na):
+                h = alive[x]
+                if z[h, kappa_h[h, s], a] < M:
+                    known = False
+                    break
+            if known and na > 1:
+                for g in range(G):
+                    pmax[g] = -1.0
+                    pmin[g] = 2.0
+                for x in range(na):
+                    h = alive[x]
+                    c = kappa_h[h, s]
+                    zz = z[h, c, a]
+                    for g in range(G):
+                        p = gcounts[h, c, a, g] / zz
+                        if p > pmax[g]:
+                            pmax[g] = p
+                        if p < pmin[g]:
+                            pmin[g] = p
+                spread = 0.0
+                for g in range(G):
+                    spread += pmax[g] - pmin[g]
+                known = spread <= epsilon
+            cf = kappa_h[finest, s]
+            touched = only < 0 or cf == only
+            zf = z[finest, cf, a]
+            if touched and zf > 0.0:
+                for o in range(l):
+                    t_join[r, a, o] = counts[finest, cf, a, o] / zf
+        known = known and not term_join[r]
+        old = known_join[r, a]
+        if known != old:
+            changed = True
+            known_join[r, a] = known
+        if touched and (known or old):
+            touched_known = True
+    return changed, touched_known
+
+
 class MetRAMRmax(AgentBase):
     """RAM-Rmax with the type function learned from candidate features (module docstring).
 
@@ -228,9 +413,13 @@ class MetRAMRmax(AgentBase):
 
     _model_params: ClassVar[tuple[str, ...]] = (
         "eta", "reward", "terminal", "features", "r_max", "M", "D", "V", "epsilon", "delta",
-        "hypotheses", "challenger", "gamma")
+        "hypotheses", "challenger", "gamma", "outcome_groups")
+    # prior, prior_weight and prior_type_names only set the initial learned state (the
+    # pseudo-counts, which the checkpoint's counts carry), so they are run parameters.
     _run_params: ClassVar[tuple[str, ...]] = ("feature_names", "seed", "planner", "tol",
-                                              "max_iter")
+                                              "max_iter", "prior", "prior_weight",
+                                              "prior_type_names", "action_names",
+                                              "outcome_names")
 
     # Attribute types (assigned in _setup and _rebuild).
     n_states: int
@@ -289,15 +478,25 @@ class MetRAMRmax(AgentBase):
                  D: int = 1, V: int = 4, epsilon: float = 0.2, delta: float = 0.05,
                  hypotheses: str | Sequence[Sequence[int | str]] | None = None,
                  challenger: bool = True, gamma: float = 1.0,
+                 outcome_groups: Sequence[int] | np.ndarray | None = None,
                  seed: int | np.random.Generator | None = None,
                  planner: Literal["policy-iteration", "value-iteration"] | None = None,
-                 tol: float = 1e-10, max_iter: int = 100_000) -> None:
+                 tol: float = 1e-10, max_iter: int = 100_000,
+                 prior: TypeModel | str | os.PathLike | None = None,
+                 prior_weight: float = 1.0,
+                 prior_type_names: Sequence[str] | None = None,
+                 action_names: Sequence[str] | None = None,
+                 outcome_names: Sequence[str] | None = None) -> None:
         self.eta, self.reward, self.terminal, self.features = eta, reward, terminal, features
         self.feature_names = feature_names
         self.r_max, self.M, self.D, self.V = r_max, M, D, V
         self.epsilon, self.delta, self.hypotheses = epsilon, delta, hypotheses
         self.challenger, self.gamma, self.seed = challenger, gamma, seed
         self.planner, self.tol, self.max_iter = planner, tol, max_iter
+        self.outcome_groups = outcome_groups
+        self.prior, self.prior_weight, self.prior_type_names = (prior, prior_weight,
+                                                                prior_type_names)
+        self.action_names, self.outcome_names = action_names, outcome_names
         self._setup()
 
     @classmethod
@@ -308,6 +507,15 @@ class MetRAMRmax(AgentBase):
         if features is None:
             raise ValidationError("MetRAMRmax needs features= (an (n, F) int array); "
                                   "ramrl.envs.get_features(env) returns an env's")
+        if kwargs.get("prior") is not None and kwargs.get("prior_type_names") is None:
+            if ram.type_names is None:
+                raise ValidationError("a prior is matched by type names: give "
+                                      "prior_type_names= (one per state) or a RAM with "
+                                      "type_names")
+            kwargs["prior_type_names"] = [ram.type_names[c] for c in ram.kappa]
+        if kwargs.get("prior") is not None:
+            for field in ("action_names", "outcome_names"):
+                kwargs.setdefault(field, getattr(ram, field))
         return cls(ram.eta, ram.reward[ram.kappa], ram.terminal_states, features,
                    feature_names=feature_names, **kwargs)
 
@@ -326,6 +534,13 @@ class MetRAMRmax(AgentBase):
         params = super().get_params()
         params["feature_names"] = "|".join(self.feature_names_)
         return params
+
+    def _meta_params(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
+        scalar, arrays, run = super()._meta_params()
+        prior = self.prior
+        # A TypeModel object is not a file: saved as None (the counts hold its effect).
+        run["prior"] = os.fspath(prior) if isinstance(prior, str | os.PathLike) else None
+        return scalar, arrays, run
 
     # -- setup -----------------------------------------------------------------------------
     def _setup(self) -> None:
@@ -430,13 +645,23 @@ class MetRAMRmax(AgentBase):
                 raise ValidationError("planner='policy-iteration' at gamma = 1 needs every "
                                       "non-terminal reward to be negative; use "
                                       "planner='value-iteration'")
+        groups = self._setup_groups(l)
+        G = int(groups.max()) + 1
+        self.n_groups_ = G
+        self._groups = groups
+        self._grouped = self.outcome_groups is not None
+        gm = _group_matrix(groups, G)
+        self._group_matrix = gm
+        self._possible_g = (self._possible.astype(np.float64) @ gm > 0).astype(np.float64)
         self.rng_ = v.generator("seed", self.seed)
         self.counts_ = np.zeros((H, K, m, l))
         self.z_ = np.zeros((H, K, m))
         self.state_counts_ = np.zeros((n, m, l))
         self.state_z_ = np.zeros((n, m))
-        self.sel_counts_ = np.zeros((H, H + 1, K, m, l))
+        self._sync_groups()
+        self.sel_counts_ = np.zeros((H, H + 1, K, m, G))
         self.sel_z_ = np.zeros((H, H + 1, K, m))
+        self.armed_ = np.zeros((H, H + 1, K, m), dtype=np.bool_)
         self.log_forecast_ = np.zeros((H, H + 1))
         self.log_max_lik_ = np.zeros((H, H + 1))
         self.disagreements_ = np.zeros((H, H + 1))
@@ -451,7 +676,74 @@ class MetRAMRmax(AgentBase):
         self.plan_iterations_ = 0
         self.plan_seconds_ = 0.0
         self._episode_open = False
+        self.pseudo_ = self._setup_prior(eta, reward, term, m, l)
+        if self.pseudo_ is not None:
+            self.counts_ += self.pseudo_
+            self.z_[...] = self.counts_.sum(axis=3)
+            self._sync_groups()
         self._rebuild()
+        if self.pseudo_ is not None and self.known_join_.any():
+            self._replan(False, 0.0)
+
+    def _setup_groups(self, l: int) -> np.ndarray:
+        """The (l,) test group of each outcome: ``outcome_groups`` (values 0..G-1, each
+        used), or one group per outcome."""
+        if self.outcome_groups is None:
+            return np.arange(l, dtype=np.int64)
+        g = v.int_array("outcome_groups", self.outcome_groups, (l,), low=0)
+        used = np.unique(g)
+        if used.size != int(g.max()) + 1:
+            missing = sorted(set(range(int(g.max()) + 1)) - set(used.tolist()))
+            raise ValidationError(f"outcome_groups must use every group 0..{int(g.max())}; "
+                                  f"group {missing[0]} has no outcome")
+        return g.astype(np.int64)
+
+    def _sync_groups(self) -> None:
+        """The grouped counts (derived state): the same arrays as the outcome counts when
+        every outcome is its own group."""
+        if not self._grouped:
+            self._gcounts, self._state_gcounts = self.counts_, self.state_counts_
+        else:
+            self._gcounts = self.counts_ @ self._group_matrix
+            self._state_gcounts = self.state_counts_ @ self._group_matrix
+
+    def _setup_prior(self, eta: np.ndarray, reward: np.ndarray, term: np.ndarray, m: int,
+                     l: int) -> np.ndarray | None:
+        """The prior's pseudo-counts (H, K, m, l), or None (module docstring, "Prior")."""
+        prior = as_type_model(self.prior)
+        if prior is None:
+            return None
+        w = v.real("prior_weight", self.prior_weight, 0.0, None, low_open=True)
+        n = eta.shape[0]
+        names = self.prior_type_names
+        if names is None or isinstance(names, str) or len(names) != n:
+            got = ("None" if names is None else repr(names) if isinstance(names, str)
+                   else f"{type(names).__name__} of length {len(names)}")
+            raise ValidationError(f"prior_type_names must give the prior's type name of each "
+                                  f"of the {n} states, got {got}")
+        for field, size in (("action_names", m), ("outcome_names", l)):
+            got = getattr(self, field)
+            if got is None or len(got) != size:
+                raise ValidationError(f"{field} must name the {size} {field.split('_')[0]}s "
+                                      f"to match a prior by name, got {got!r}")
+        vocab, per_state = np.unique(np.asarray([str(x) for x in names], dtype=object),
+                                     return_inverse=True)
+        live = ~term
+        prior_counts, _ = prior.counts_by_name(
+            tuple(vocab.tolist()), tuple(self.action_names), tuple(self.outcome_names),
+            live=np.isin(np.arange(vocab.size), per_state[live]))
+        H, K = self._kappa_h.shape[0], self.counts_.shape[1]
+        pseudo = np.zeros((H, K, m, l))
+        for h in range(H):
+            kh = self._kappa_h[h, live]
+            names_h = per_state[live]
+            lo = np.full(K, vocab.size)
+            hi = np.full(K, -1)
+            np.minimum.at(lo, kh, names_h)
+            np.maximum.at(hi, kh, names_h)
+            one = (lo == hi) & (hi >= 0)          # every live state of the type: one name
+            pseudo[h, one] = prior_counts[hi[one]]
+        return pseudo * w
 
     # -- the model the planner sees --------------------------------------------------------
     def _rebuild(self) -> None:
@@ -481,29 +773,13 @@ class MetRAMRmax(AgentBase):
             self._refresh(a)
         self._structure = None
 
-    def _refresh(self, a: int) -> None:
-        """t and known of action a for every join class (lines 13-14 with the * rule)."""
-        rep = self._rep
-        if self._finest < 0:                          # fallback: the per-state model
-            z = self.state_z_[rep, a]
-            counts = self.state_counts_[rep, a]
-            known = z >= self._M
-        else:
-            alive = self._alive
-            types = self._kappa_h[alive][:, rep]                        # (Ha, K)
-            counts_h = self.counts_[alive[:, None], types, a]           # (Ha, K, l)
-            z_h = self.z_[alive[:, None], types, a]                     # (Ha, K)
-            f = int(np.flatnonzero(alive == self._finest)[0])
-            counts, z = counts_h[f], z_h[f]
-            known = (z_h >= self._M).all(axis=0)
-            if alive.size > 1:
-                p = np.divide(counts_h, z_h[..., None], out=np.zeros_like(counts_h),
-                              where=z_h[..., None] > 0)
-                known &= (p.max(axis=0) - p.min(axis=0)).sum(axis=-1) <= self._epsilon
-        t = np.divide(counts, z[:, None], out=np.zeros_like(counts), where=z[:, None] > 0)
-        has = z > 0
-        self.t_join_[has, a] = t[has]
-        self.known_join_[:, a] = known & ~self._terminal_join
+    def _refresh(self, a: int, only: int = -1) -> tuple[bool, bool]:
+        """t and known of action a for every join class (lines 13-14 with the * rule; the
+        agreement is measured in the outcome groups). ``only``: see :func:`_met_refresh`."""
+        return _met_refresh(a, self._rep, self._alive, self._finest, self._kappa_h,
+                            self.counts_, self.z_, self._gcounts, self.state_counts_,
+                            self.state_z_, float(self._M), self._epsilon,
+                            self._terminal_join, self.t_join_, self.known_join_, only)
 
     # -- diagnostics -----------------------------------------------------------------------
     @property
@@ -584,83 +860,36 @@ class MetRAMRmax(AgentBase):
         if self._term[s]:
             raise StateError(f"observe() from terminal state {s}: the episode had ended")
         match = self._matching_outcomes(s, a, s2, info)
-        j = int(match.sum())
         self.steps_ += 1
         start = time.perf_counter()
-        eliminated = self._test(s, a, match)
-        # Lines 8-10, for every hypothesis and the per-state model.
-        add = match / j
-        H = self.n_hypotheses
-        types = self._kappa_h[:, s]
-        self.counts_[np.arange(H), types, a] += add
-        self.z_[np.arange(H), types, a] += 1.0
-        self.state_counts_[s, a] += add
-        self.state_z_[s, a] += 1.0
-        old_known = self.known_join_.copy()
+        add = match / match.sum()
+        add_g = add @ self._group_matrix if self._grouped else add
+        eliminated = self._test(s, a, add_g)
+        _met_count(s, a, add, add_g, self._kappa_h, self.counts_, self.z_, self._gcounts,
+                   self.state_counts_, self.state_z_, self._state_gcounts, self._grouped)
         if eliminated:
             if self.fallback_ and self.fallback_step_ < 0:
                 self.fallback_step_ = self.steps_
             self._rebuild()
             replan, proper = True, False
         else:
-            self._refresh(a)
-            if self._finest < 0:
-                touched = self._rep == s
-            else:
-                f = self._finest
-                touched = self._kappa_h[f, self._rep] == self._kappa_h[f, s]
-            changed = not np.array_equal(old_known, self.known_join_)
-            replan = changed or bool((old_known[touched, a] | self.known_join_[touched, a]
-                                      ).any())
-            proper = not changed
+            only = s if self._finest < 0 else int(self._kappa_h[self._finest, s])
+            changed, touched_known = self._refresh(a, only)
+            replan, proper = changed or touched_known, not changed
         if replan:
             self._replan(proper, time.perf_counter() - start)
 
-    def _test(self, s: int, a: int, match: np.ndarray) -> bool:
-        """The elimination test of the module docstring on sample (s, a, s'); True if a
-        hypothesis was eliminated."""
-        alive = np.flatnonzero(self.eliminated_step_ < 0)
-        H = self.n_hypotheses
-        cols = np.append(alive, H) if self.challenger else alive
-        types = self._kappa_h[alive, s]
-        counts = np.concatenate([self.counts_[alive, types, a],
-                                 self.state_counts_[s, a][None]])[:cols.size]
-        z = np.concatenate([self.z_[alive, types, a], self.state_z_[s, a][None]])[:cols.size]
-        pred = z >= self._M
-        if pred.sum() < 2:
-            return False
-        idx = np.flatnonzero(pred)
-        c, zz = counts[idx], z[idx]
-        p = c / zz[:, None]
-        poss = self._possible[s]
-        q = (c + 0.5 * poss) / (zz[:, None] + 0.5 * poss.sum())
-        log_q = np.log((q * match).sum(axis=1))            # ln q_j(s') of each predictor
-        disagree = np.abs(p[:, None, :] - p[None, :, :]).sum(axis=-1) > self._epsilon
-        who = cols[idx]                         # hypothesis (or challenger H) of each entry
-        disagree &= (who < H)[:, None]          # the challenger is never the tested i
-        if not disagree.any():
-            return False
-        pi, pj = np.nonzero(disagree)
-        ri, rj = who[pi], who[pj]
-        ctx = self._kappa_h[ri, s]
-        add = match / match.sum()
-        # ln of i's maximised likelihood of its selected samples: sum_o c ln(c / z), updated
-        # by the sample's increment.
-        c_sel = self.sel_counts_[ri, rj, ctx, a]                       # (P, l)
-        z_sel = self.sel_z_[ri, rj, ctx, a]                            # (P,)
-        gain = (_xlogx(c_sel + add) - _xlogx(c_sel)).sum(axis=1) - (
-            _xlogx(z_sel + 1.0) - _xlogx(z_sel))
-        self.log_max_lik_[ri, rj] += gain
-        self.log_forecast_[ri, rj] += log_q[pj]
-        self.sel_counts_[ri, rj, ctx, a] += add
-        self.sel_z_[ri, rj, ctx, a] += 1.0
-        self.disagreements_[ri, rj] += 1.0
-        stat = self.llr_[np.ix_(alive, cols)]
-        out = (stat >= self.beta_).any(axis=1)
-        if out.any():
-            self.eliminated_step_[alive[out]] = self.steps_
-            return True
-        return False
+    def _test(self, s: int, a: int, add_g: np.ndarray) -> bool:
+        """The elimination test of the module docstring on sample (s, a, s'), in the outcome
+        groups (``add_g``: the sample's share of each group); True if a hypothesis was
+        eliminated."""
+        return bool(_met_test(s, a, (add_g > 0).astype(np.float64), add_g, self._alive,
+                              bool(self.challenger), self._kappa_h, self._gcounts, self.z_,
+                              self._state_gcounts, self.state_z_, self._possible_g,
+                              float(self._M), self._epsilon, self.sel_counts_, self.sel_z_,
+                              self.armed_, self.log_forecast_, self.log_max_lik_,
+                              self.disagreements_, self.beta_, self.eliminated_step_,
+                              self.steps_))
 
     def _replan(self, still_proper: bool, seconds: float) -> None:
         """Lines 11-17 on the join RAM, with ramrl.planning's solvers (as RAM-Rmax)."""
@@ -703,7 +932,7 @@ class MetRAMRmax(AgentBase):
     def _array_state(self) -> dict[str, np.ndarray]:
         return {"counts": self.counts_, "z": self.z_, "state_counts": self.state_counts_,
                 "state_z": self.state_z_, "sel_counts": self.sel_counts_,
-                "sel_z": self.sel_z_, "log_forecast": self.log_forecast_,
+                "sel_z": self.sel_z_, "armed": self.armed_, "log_forecast": self.log_forecast_,
                 "log_max_lik": self.log_max_lik_, "disagreements": self.disagreements_,
                 "eliminated_step": self.eliminated_step_, "Q": self.Q_, "V": self.V_,
                 "policy": self.policy_}
@@ -721,6 +950,7 @@ class MetRAMRmax(AgentBase):
         self.plan_calls_ = int(scalars["plan_calls"])
         self.plan_iterations_ = int(scalars["plan_iterations"])
         self.plan_seconds_ = float(scalars["plan_seconds"])
+        self._sync_groups()
         self._rebuild()
 
     def _check_values(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any],
@@ -756,6 +986,7 @@ class MetRAMRmax(AgentBase):
             check_no_plus_inf(fail, key, arrays[key])
         check_range(fail, "policy", arrays["policy"], 0, self.n_actions - 1)
         check_scalar_range(fail, "fallback_step", scalars["fallback_step"], -1, steps)
-        check_scalar_range(fail, "plan_calls", scalars["plan_calls"], 0, steps)
+        # + 1: a prior's first solve happens in the constructor, before any step.
+        check_scalar_range(fail, "plan_calls", scalars["plan_calls"], 0, steps + 1)
         check_scalar_range(fail, "plan_iterations", scalars["plan_iterations"], 0)
         check_scalar_range(fail, "plan_seconds", scalars["plan_seconds"], 0.0)

@@ -34,6 +34,7 @@ from __future__ import annotations
 import json
 import os
 import zipfile
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -201,9 +202,32 @@ class TypeModel:
             if getattr(ram, field) is None:
                 raise ValidationError(f"the target ram has no {field}: a type model is "
                                       f"applied by name")
-        t_types = list(ram.type_names or ())
-        t_actions = list(ram.action_names or ())
-        t_outcomes = list(ram.outcome_names or ())
+        return self.counts_by_name(tuple(ram.type_names or ()), tuple(ram.action_names or ()),
+                                   tuple(ram.outcome_names or ()),
+                                   live=~np.asarray(ram.terminal), strict=strict)
+
+    def counts_by_name(self, type_names: Sequence[str], action_names: Sequence[str],
+                       outcome_names: Sequence[str], *, live: np.ndarray | None = None,
+                       strict: bool = False) -> tuple[np.ndarray, np.ndarray]:
+        """The prior's counts for target types, actions and outcomes given by name: the
+        matching rules of :meth:`align` without a RAM (a type learner names the types of
+        its hypotheses, :class:`ramrl.agents.MetRAMRmax`).
+
+        Args:
+            type_names, action_names, outcome_names: the target's names (k, m, l).
+            live: (k,) bool, the target types that can be learned (default: all); the
+                others get no counts and are never reported as unseen.
+            strict: raise if a live target type is not among the prior's types.
+
+        Returns:
+            ``(counts, covered)`` as :meth:`align`.
+
+        Raises:
+            ValidationError: as :meth:`align`.
+        """
+        t_types = list(type_names)
+        t_actions = list(action_names)
+        t_outcomes = list(outcome_names)
         lacking = [a for a in t_actions if a not in self.action_names]
         if lacking:
             raise ValidationError(f"action {lacking[0]!r} of the target is not in the prior "
@@ -212,19 +236,21 @@ class TypeModel:
         if missing:
             raise ValidationError(f"outcome {missing[0]!r} of the prior is not an outcome of "
                                   f"the target (the target's outcomes: {t_outcomes})")
-        live = [c for c in range(ram.n_types) if not ram.terminal[c]]
-        unseen = [t_types[c] for c in live if t_types[c] not in self.type_names]
-        shared = [c for c in live if t_types[c] in self.type_names]
+        k = len(t_types)
+        is_live = np.ones(k, dtype=bool) if live is None else np.asarray(live, dtype=bool)
+        live_idx = [c for c in range(k) if is_live[c]]
+        unseen = [t_types[c] for c in live_idx if t_types[c] not in self.type_names]
+        shared = [c for c in live_idx if t_types[c] in self.type_names]
         if not shared:
             raise ValidationError(f"no type of the target is among the prior's types: type "
-                                  f"{t_types[live[0]] if live else '?'!r} was never seen (the "
-                                  f"prior's types: {list(self.type_names)})")
+                                  f"{t_types[live_idx[0]] if live_idx else '?'!r} was never "
+                                  f"seen (the prior's types: {list(self.type_names)})")
         if strict and unseen:
             raise ValidationError(f"type {unseen[0]!r} of the target was never seen by the "
                                   f"prior (strict=True; unseen: {unseen})")
         a_idx = [self.action_names.index(a) for a in t_actions]
         o_map = [t_outcomes.index(o) for o in self.outcome_names]
-        out = np.zeros((ram.n_types, ram.n_actions, ram.n_outcomes))
+        out = np.zeros((k, len(t_actions), len(t_outcomes)))
         for c in shared:
             src = self.counts[self.type_names.index(t_types[c])]       # (m_prior, l_prior)
             out[c][:, o_map] = src[a_idx]

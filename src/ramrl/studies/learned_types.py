@@ -66,8 +66,9 @@ from ramrl._json import jsonable
 
 # The robot part's helpers (ROBOT_TARGETS, determining_sets, summarize_robot) are module
 # names but not in __all__: the API page (docs/api) lists the members it renders.
-__all__ = ["TARGETS", "LTUnit", "command", "learned_types_units", "reproduce_learned_types",
-           "run_unit", "settle", "summarize"]
+__all__ = ["TARGETS", "LTUnit", "command", "elbow_own", "learned_types_units",
+           "reproduce_learned_types", "robot_outcome_groups", "run_unit", "settle",
+           "summarize"]
 
 ENV_ID = "ramrl/MarbleMazeIce-v0"
 #: The issue's targets (issue 13, "Targets").
@@ -245,6 +246,30 @@ def _robot_met_class() -> Any:
 
 
 
+#: Test groups of the robot's outcomes (:func:`robot_outcome_groups`).
+ROBOT_OUTCOME_GROUPS = 3
+
+
+def robot_outcome_groups(env: Any, groups: int = ROBOT_OUTCOME_GROUPS) -> np.ndarray:
+    """(l,) int: the robot's outcomes cut into ``groups`` test groups of (nearly) equal
+    size by their *progress*, |along| / forward_step + |turn| / turn_step: how much of a
+    nominal (wood) step the outcome's motion completes. Built from the outcome set and
+    the robot's nominal step sizes only (no t, no samples). The surfaces differ in speed
+    (cloth slows forward and turning motions), so this one number carries what tells
+    them apart: in the true model the wood-cloth L1 distance of the grouped outcome
+    distributions is 1.57, 1.58, 1.60 (turn-left, turn-right, forward) with 3 groups
+    against 1.57, 1.58, 1.79 over the 58 outcomes (docs/learned-types.md)."""
+    if isinstance(groups, bool) or not isinstance(groups, int) or groups < 1:
+        raise click.BadParameter(f"groups must be an integer >= 1, got {groups!r}")
+    motion = np.asarray(env.outcomes.motion, dtype=float)
+    p = env.params
+    progress = np.abs(motion[:, 0]) / p.forward_step + np.abs(motion[:, 2]) / p.turn_step
+    order = np.argsort(progress, kind="stable")
+    out = np.empty(motion.shape[0], dtype=np.int64)
+    out[order] = np.arange(motion.shape[0]) * min(groups, motion.shape[0]) // motion.shape[0]
+    return out
+
+
 def determining_sets(features: np.ndarray, names: Sequence[str], kappa: np.ndarray,
                      live: np.ndarray, D: int = 1) -> dict[str, bool]:
     """For each feature subset S with |S| <= D (named ``a+b``, ``""`` for the empty set):
@@ -278,7 +303,9 @@ def _robot_unit(unit: LTUnit) -> pd.DataFrame:
     assert unit.resolution is not None
     ru = _robot.RobotUnit("ram-rmax", ROBOT_M, tuple(unit.resolution), unit.experiment,
                           runs=unit.runs, root_seed=unit.root_seed, gamma=1.0)
-    if unit.agent == "ram-rmax":
+    if unit.agent in ("ram-rmax", "rmax"):
+        ru = _robot.RobotUnit(unit.agent, ROBOT_M, tuple(unit.resolution), unit.experiment,
+                              runs=unit.runs, root_seed=unit.root_seed, gamma=1.0)
         frame = _robot.run_unit(ru)[0]
         for key in ("survivors", "best_hypothesis", "surviving", "best_determines_surface",
                     "fallback"):
@@ -292,7 +319,8 @@ def _robot_unit(unit: LTUnit) -> pd.DataFrame:
         det = determining_sets(feats, names, ram.kappa, live, unit.D)
         cls = _robot_met_class()
         agent = cls.from_ram(env.ram_structure, feats, names, r_max=env.r_max, M=ROBOT_M,
-                             D=unit.D, gamma=1.0, seed=agent_seed)
+                             D=unit.D, gamma=1.0, seed=agent_seed,
+                             outcome_groups=robot_outcome_groups(env))
         start = int(env.discretize(np.array(env.room.start)))
         rows = []
         for episode in range(unit.runs):
@@ -352,6 +380,7 @@ def summarize_robot(table: pd.DataFrame) -> dict[str, Any]:
     out: dict[str, Any] = {}
     met = table[table.agent == "met-ram-rmax"]
     ram = table[table.agent == "ram-rmax"]
+    rmax = table[table.agent == "rmax"]
     if not len(met):
         return out
     per: list[dict[str, Any]] = []
@@ -407,6 +436,10 @@ def summarize_robot(table: pd.DataFrame) -> dict[str, Any]:
         out["known_pairs_final"] = {
             "met_ram_rmax": float(met[met.episode == runs - 1].known_pairs.mean()),
             "ram_rmax": float(ram[ram.episode == int(ram.episode.max())].known_pairs.mean())}
+    if len(rmax):
+        xc = cum(rmax)
+        out["cumulative_reward"]["rmax"] = {"mean": float(xc.mean()), "min": float(xc.min()),
+                                            "max": float(xc.max())}
         out["sec_per_step"] = {"met_ram_rmax": _sec_per_step(met),
                                "ram_rmax": _sec_per_step(ram)}
     return out
@@ -426,7 +459,7 @@ def learned_types_units(*, experiments: int = 10, runs: int = 500, id_seeds: int
     # unit, Figure 5's root seed).
     res = tuple(int(r) for r in robot_resolution)
     for e in range(robot_experiments):
-        for agent in ("met-ram-rmax", "ram-rmax"):
+        for agent in ("met-ram-rmax", "ram-rmax", "rmax"):
             units.append(LTUnit("robot", agent, e, _ROBOT_F, 1, robot_runs, ROBOT_ROOT_SEED,
                                 None, res))
     for e in range(experiments):
@@ -512,6 +545,26 @@ def settle(policy_value: np.ndarray, v_star: float, frac: float = 0.1) -> int | 
     return int(bad[-1] + 2) if bad.size else 1
 
 
+def elbow_own(policy_value: np.ndarray, v_star: float, frac: float = 0.1) -> int:
+    """Runs to the elbow of a learner's own curve: the first 1-based run after which the
+    greedy policy's value never falls more than ``frac * |v_star|`` below its value after
+    the last run. Always defined (the last run qualifies), unlike Figure 4's elbow
+    (:func:`ramrl.studies.figure4.elbow`, >= 0.9 V*), which is undefined for a learner that
+    ends below 0.9 V*, as RAM-Rmax with kappa given does in most ice-maze experiments
+    (docs/learned-types.md, "The elbow"). A learner stuck at a poor policy can reach its
+    own elbow early, so this target is read beside the cumulative-reward one."""
+    pv = np.nan_to_num(np.asarray(policy_value, dtype=float), nan=-np.inf)
+    if not pv.size:
+        raise ValueError("elbow_own needs at least one run")
+    bad = np.flatnonzero(pv < pv[-1] - frac * abs(v_star))
+    return int(bad[-1] + 2) if bad.size else 1
+
+
+def _elbows_own(df: pd.DataFrame, v_star: float) -> list[int | None]:
+    return [elbow_own(g.sort_values("episode").policy_value.to_numpy(), v_star)
+            for _, g in df.groupby("unit", sort=True)]
+
+
 def _settles(df: pd.DataFrame, v_star: float) -> list[int | None]:
     return [settle(g.sort_values("episode").policy_value.to_numpy(), v_star)
             for _, g in df.groupby("unit", sort=True)]
@@ -534,10 +587,12 @@ def summarize(table: pd.DataFrame, v_star: float) -> dict[str, Any]:
     runs = int(main.episode.max()) + 1 if len(main) else 0
     for agent, df in main.groupby("agent", sort=False):
         el = _elbows(df, v_star)
+        own = _elbows_own(df, v_star)
         cum = df.sort_values("episode").groupby("unit")["return"].sum()
         out["main"][agent] = {
             "experiments": int(df.unit.nunique()), "runs": runs,
             "elbow_per_experiment": el, "elbow_median": _median(el),
+            "elbow_own_per_experiment": own, "elbow_own_median": _median(own),
             "settle_per_experiment": _settles(df, v_star),
             "settle_median": _median(_settles(df, v_star)),
             "cumulative_reward": {"mean": float(cum.mean()), "min": float(cum.min()),
@@ -551,11 +606,16 @@ def summarize(table: pd.DataFrame, v_star: float) -> dict[str, Any]:
     t = out["targets"]
     if met and ram:
         me, re = met["elbow_median"], ram["elbow_median"]
-        t["elbow"] = {"met_ram_rmax": me, "ram_rmax": re,
-                      "ratio": None if me is None or re is None else me / re,
+        t["elbow_figure4"] = {"met_ram_rmax": me, "ram_rmax": re,
+                              "ratio": None if me is None or re is None else me / re,
+                              "target": f"<= {TARGETS['elbow_ratio_max']}x",
+                              "met": None if me is None or re is None
+                              else bool(me <= TARGETS["elbow_ratio_max"] * re)}
+        # The target itself on the always-defined elbow (elbow_own).
+        me, re = met["elbow_own_median"], ram["elbow_own_median"]
+        t["elbow"] = {"met_ram_rmax": me, "ram_rmax": re, "ratio": me / re,
                       "target": f"<= {TARGETS['elbow_ratio_max']}x",
-                      "met": None if me is None or re is None
-                      else bool(me <= TARGETS["elbow_ratio_max"] * re)}
+                      "met": bool(me <= TARGETS["elbow_ratio_max"] * re)}
         mc, rc = met["cumulative_reward"]["mean"], ram["cumulative_reward"]["mean"]
         t["cumulative_reward"] = {"met_ram_rmax": mc, "ram_rmax": rc,
                                   "ratio": mc / rc if rc > 0 else None,
@@ -618,9 +678,11 @@ def summarize(table: pd.DataFrame, v_star: float) -> dict[str, Any]:
             if not len(g):
                 continue
             el = _elbows(g, v_star)
+            own = _elbows_own(g, v_star)
             rows.append({key: int(val), "hypotheses": _n_hyp(int(g.F.iloc[0]),
                                                                int(g.D.iloc[0])),
                          "seeds": int(g.unit.nunique()), "elbow_median": _median(el),
+                         "elbow_own_median": _median(own), "elbow_own_per_seed": own,
                          "settle_median": _median(_settles(g, v_star)),
                          "final_policy_value_over_v_star": float(
                              g[g.episode == g.episode.max()].policy_value.mean() / v_star),
@@ -643,7 +705,7 @@ def _fit(rows: list[dict[str, Any]]) -> dict[str, Any] | None:
     and sec_per_step = c + d H."""
     pts = [(r["hypotheses"], r["elbow_median"], r["sec_per_step"]) for r in rows]
     out: dict[str, Any] = {}
-    for key in ("elbow_median", "settle_median"):
+    for key in ("elbow_median", "elbow_own_median", "settle_median"):
         good = [(r["hypotheses"], r[key]) for r in rows if r.get(key) is not None]
         if len(good) >= 2 and len({h for h, _ in good}) >= 2:
             H = np.log([h for h, _ in good])
@@ -673,12 +735,19 @@ def summary_markdown(s: dict[str, Any]) -> str:
     """``summary.md``: the targets, met or not, and the tables."""
     t = s["targets"]
     lines = ["# Learned types (issue 13): summary", "",
-             f"Ice maze, V*(start) = {s['v_star']:.4f}. Elbow: first run after which the "
-             f"greedy policy's exact value stays >= 0.9 V*.", "",
+             f"Ice maze, V*(start) = {s['v_star']:.4f}. Elbow (Figure 4's): first run after "
+             f"which the greedy policy's exact value stays >= 0.9 V*. Own elbow (elbow_own, "
+             f"always defined): first run after which it never falls more than 0.1 V* below "
+             f"its value after the last run.", "",
              "| target | ours | goal | met |", "|---|---|---|---|"]
     if "elbow" in t:
         e = t["elbow"]
-        lines.append(f"| median elbow, MetRAMRmax vs RAM-Rmax (kappa given) | "
+        lines.append(f"| median runs to the own elbow (elbow_own), MetRAMRmax vs RAM-Rmax "
+                     f"(kappa given) | {_fmt(e['met_ram_rmax'])} vs {_fmt(e['ram_rmax'])} "
+                     f"(ratio {_fmt(e['ratio'])}) | {e['target']} | {_fmt(e['met'])} |")
+    if "elbow_figure4" in t:
+        e = t["elbow_figure4"]
+        lines.append(f"| (for reference) median elbow of Figure 4's definition (>= 0.9 V*) | "
                      f"{_fmt(e['met_ram_rmax'])} vs {_fmt(e['ram_rmax'])} (ratio "
                      f"{_fmt(e['ratio'] if e['ratio'] is not None else 'n/a')}) | "
                      f"{e['target']} | "
@@ -721,15 +790,18 @@ def summary_markdown(s: dict[str, Any]) -> str:
         lines.append("| robot: cumulative reward within 20% of RAM-Rmax | not run | | "
                      "**not met** |")
     lines += ["", "## Main comparison", "",
-              "| learner | experiments | runs | elbow median (per experiment) | settles by "
+              "| learner | experiments | runs | elbow median (per experiment) | own elbow "
+              "median (per experiment) | settles by "
               "run (median) | cumulative reward mean [min, max] | final policy value / V* | "
               "ms per run-step (incl. evaluation) |",
-              "|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|"]
     for agent, a in s["main"].items():
         c = a["cumulative_reward"]
         lines.append(f"| {agent} | {a['experiments']} | {a['runs']} | "
                      f"{_fmt(a['elbow_median'])} ({', '.join(map(_fmt, a['elbow_per_experiment']))}"
-                     f") | {_fmt(a['settle_median'])} | "
+                     f") | {_fmt(a['elbow_own_median'])} "
+                     f"({', '.join(map(_fmt, a['elbow_own_per_experiment']))}) | "
+                     f"{_fmt(a['settle_median'])} | "
                      f"{c['mean']:.1f} [{c['min']:.1f}, {c['max']:.1f}] | "
                      f"{a['final_policy_value_over_v_star']:.3f} | "
                      f"{a['sec_per_step'] * 1e3:.3f} |")
@@ -748,7 +820,9 @@ def summary_markdown(s: dict[str, Any]) -> str:
                      f"MetRAMRmax {m['mean']:.2f} [{m['min']:.2f}, {m['max']:.2f}]"
                      + (f", RAM-Rmax (kappa given) {c['ram_rmax']['mean']:.2f} "
                         f"[{c['ram_rmax']['min']:.2f}, {c['ram_rmax']['max']:.2f}]"
-                        if "ram_rmax" in c else "") + ".")
+                        if "ram_rmax" in c else "")
+                     + (f", Rmax {c['rmax']['mean']:.2f} [{c['rmax']['min']:.2f}, "
+                        f"{c['rmax']['max']:.2f}]" if "rmax" in c else "") + ".")
         if "known_pairs_final" in rob:
             k = rob["known_pairs_final"]
             lines.append(f"Known pairs after the last run (mean): MetRAMRmax "
@@ -757,13 +831,16 @@ def summary_markdown(s: dict[str, Any]) -> str:
         if not sweep["rows"]:
             continue
         lines += ["", f"## {part} sweep", "",
-                  f"| {part} | hypotheses H | seeds | elbow median (per seed) | settles by "
+                  f"| {part} | hypotheses H | seeds | elbow median (per seed) | own elbow "
+                  f"median (per seed) | settles by "
                   f"| final policy value / V* | identified | ms per step (incl. evaluation) |",
-                  "|---|---|---|---|---|---|---|---|"]
+                  "|---|---|---|---|---|---|---|---|---|"]
         for r in sweep["rows"]:
             lines.append(f"| {r[part]} | {r['hypotheses']} | {r['seeds']} | "
                          f"{_fmt(r['elbow_median'])} ({', '.join(map(_fmt, r['elbow_per_seed']))}"
-                         f") | {_fmt(r['settle_median'])} | "
+                         f") | {_fmt(r['elbow_own_median'])} "
+                         f"({', '.join(map(_fmt, r['elbow_own_per_seed']))}) | "
+                         f"{_fmt(r['settle_median'])} | "
                          f"{r['final_policy_value_over_v_star']:.3f} | {r['identified']} | "
                          f"{r['sec_per_step'] * 1e3:.3f} |")
         if sweep["fit"]:
@@ -788,7 +865,10 @@ def _plot_sweeps(s: dict[str, Any], out: Path) -> list[str]:
             continue
         H = [r["hypotheses"] for r in rows]
         el = [np.nan if r["elbow_median"] is None else r["elbow_median"] for r in rows]
-        ax.plot(H, el, "o-", label="median elbow (runs)")
+        ax.plot(H, el, "o-", label="median elbow, Figure 4's (runs)")
+        own = [r["elbow_own_median"] for r in rows]
+        ax.plot(H, own, "^-", label="median own elbow (runs)")
+        ax.legend(loc="upper left", fontsize=8)
         ax.set_xscale("log")
         ax.set_xlabel(f"hypotheses H ({part} sweep: " + ", ".join(
             f"{part}={r[part]}" for r in rows) + ")")
