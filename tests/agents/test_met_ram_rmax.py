@@ -432,3 +432,38 @@ def test_prior_bad_input(tmp_path):
     b.load(tmp_path / "a.npz")
     np.testing.assert_array_equal(a.counts_, b.counts_)
     np.testing.assert_array_equal(a.known_join_, b.known_join_)
+
+
+def test_failed_update_changes_nothing(monkeypatch):
+    """observe journals what one sample changes (instead of copying every array): a
+    planner failure after the counts, the test and the known mask were updated leaves the
+    agent exactly as it was, including after an elimination's rebuild."""
+    eta, reward, terminal = chain_world(n=2, l=2)
+    agent = MetRAMRmax(eta, reward, terminal, np.array([[0], [1]]), r_max=0.0, M=3,
+                       gamma=0.9, hypotheses=[(0,), ()], challenger=False, seed=0,
+                       outcome_groups=[0, 1])
+    agent.begin_episode(0)
+    for step in range(40):
+        s = step % 2
+        before = {k: (np.array(v, copy=True) if isinstance(v, np.ndarray) else v)
+                  for k, v in agent.state_dict().items()}
+
+        def boom(*_a, **_k):
+            raise KeyboardInterrupt
+
+        monkeypatch.setattr(agent, "_replan", boom)
+        try:
+            agent.observe(s, 0, -0.1, int(eta[s, s]), False, False)
+            failed = False
+        except KeyboardInterrupt:
+            failed = True
+        monkeypatch.undo()
+        if failed:
+            after = agent.state_dict()
+            for k, v in before.items():
+                if isinstance(v, np.ndarray):
+                    np.testing.assert_array_equal(after[k], v, err_msg=k)
+                else:
+                    assert after[k] == v, k
+        agent.observe(s, 0, -0.1, int(eta[s, s]), False, False)
+    assert not agent.survivors_[1]          # the elimination happened on the way

@@ -29,19 +29,38 @@ meteorologists' changes marked *), and where each line lives here::
           survivor has >= M samples of (kappa_S(s), a)    iteration, as RAM-Rmax)
           and their predictions agree within epsilon *
 
+**Outcome groups** (``outcome_groups``; default: every outcome its own group). The
+agreement rule and the elimination test below compare the hypotheses' predictions of a
+*coarser statistic* of the outcome, its group g(o) (an (l,) int map onto 0..G-1 fixed
+before any sample): p_S(g) = sum_{o in g} p_S(o). The model the planner uses keeps the
+fine outcomes (t from the finest survivor's counts). Why: the test's forecaster pays a
+regret of about (G - 1)/2 ln z nats per context, and an L1 agreement within epsilon over
+G cells needs about G / epsilon^2 samples, so with many outcomes (the robot's 58) neither
+the test nor the agreement can conclude at the sample sizes M gives; a statistic that
+carries the difference between the types in a few groups can (the robot study's
+:func:`ramrl.studies.learned_types.robot_outcome_groups`, 3 groups by how much of a
+nominal step the motion completes). The guarantee below holds for any fixed grouping; the
+grouping only decides what the test can see: types that differ only *within* groups are
+indistinguishable to it (documented, and tested).
+
 **Knownness** (the meteorologists' KWIK rule). (s, a) is known iff every surviving
-hypothesis S has z_S(kappa_S(s), a) >= M and the survivors' estimates agree:
-sum_o (max_S p_S(o) - min_S p_S(o)) <= epsilon, a bound on every pairwise L1 distance
+hypothesis S has z_S(kappa_S(s), a) >= M and the survivors' grouped estimates agree:
+sum_g (max_S p_S(g) - min_S p_S(g)) <= epsilon, a bound on every pairwise L1 distance
 (so it is slightly stricter than "pairwise L1 <= epsilon"). Unknown pairs are valued r_max
 (line 14). With one hypothesis the rule is RAM-Rmax's z >= M, and MetRAMRmax chooses
 exactly RAM-Rmax's actions (a test checks this).
 
-**Elimination** (an anytime-valid likelihood-ratio test). Before counting a sample
-(s, a, s'), every hypothesis j with z_j(kappa_j(s), a) >= M *predicts*: its plain estimate
-p_j = t_j / z_j, and its forecast q_j(s') = sum_{o: eta(s, o) = s'} q_j(o) with q_j the
-Krichevsky-Trofimov estimate (t_j + 1/2) / (z_j + l_s / 2) over the l_s outcomes possible
-at s (never 0). For each ordered pair (i, j) of predicting hypotheses whose estimates
-disagree, ||p_i - p_j||_1 > epsilon, the sample is *selected* for (i, j), and
+**Elimination** (an anytime-valid likelihood-ratio test, in the outcome groups). Before
+counting a sample (s, a, s'), every hypothesis j with z_j(kappa_j(s), a) >= M *predicts*:
+its plain grouped estimate p_j, and its forecast q_j(s') = sum of q_j(g) over the groups
+g holding an outcome o with eta(s, o) = s', with q_j the Krichevsky-Trofimov estimate
+(t_j(g) + 1/2) / (z_j + G_s / 2) over the G_s groups possible at s (never 0). For each
+ordered pair (i, j) of predicting hypotheses whose estimates disagree,
+||p_i - p_j||_1 > epsilon, the sample is *selected* for (i, j); once (i, j) have disagreed
+on a sample of i's context (kappa_i(s), a), every later sample of that context at which
+both predict is selected too (``armed_``: the selection stays a function of the past, so
+the guarantee is unchanged, and i's maximised likelihood below can no longer fit only the
+subset of its context where they disagree). Then
 
     Lambda[i, j] = sum over the samples selected for (i, j) of ln q_j(s')
                    - ln max_theta L_i(theta; those samples),
@@ -55,7 +74,8 @@ eliminated as soon as Lambda[i, j] >= beta for a surviving j (or the challenger,
 
 *Derivation.* Let i be correct (its partition is at least as fine as the true kappa) and
 p* the true model. (1) For any forecaster q_j computed from the past and any selection
-rule fixed before s' is seen (both hold: the selection uses only counts), the product of
+rule fixed before s' is seen (both hold: the selection uses only counts and the past's
+disagreements), the product of
 q_j(s') / p*(s') over the selected samples is a non-negative martingale with mean 1, so by
 Ville's inequality P(sup_t sum ln q_j - ln p* >= beta') <= exp(-beta') at all times at
 once (no union over time). (2) p* is one of i's models, so p*(selected samples) <=
@@ -88,6 +108,27 @@ per-state model (known iff the state's own count reaches M: Rmax's exploration) 
 so in ``fallback_`` / ``fallback_step_``; it never keeps planning with a refuted pooled
 model. Pairs where survivors keep disagreeing simply stay unknown (valued r_max).
 
+**Starting from a prior** (``prior=``, issue 14 item 2; :mod:`ramrl.agents.type_model`):
+a :class:`~ramrl.agents.type_model.TypeModel` keyed by type names, and
+``prior_type_names`` (n,), each state's name in the prior's vocabulary (``from_ram`` /
+``from_env`` take the RAM's, e.g. ``"NE/ice"``, when a prior is given). The prior applies
+to a hypothesis' type c iff every non-terminal state of c has one and the same name X:
+then c starts from the prior's counts of X (matched by action and outcome name, as
+RAM-Rmax: :meth:`TypeModel.counts_by_name`) times ``prior_weight`` w (``pseudo_``, added to
+``counts_``). So the true {surface} partition (whose types are exactly the named ones) and
+its refinements start from the prior everywhere, and a hypothesis that pools
+differently named states starts empty where it pools them. Knownness is unchanged (every
+survivor needs z >= M, so a covered pair is known from step 1 iff every survivor has
+w z_prior >= M there and they agree): a prior makes the learner faster, never less
+careful; with {surface} the only hypothesis it is RAM-Rmax from the same prior (tested).
+The names are side information about the target, so they seed counts only; the test's
+guarantee holds with them (a forecaster may use any prior). Change detection (RAM-Rmax's
+``detect_changes``) is not offered here.
+
+**Compiled.** The test, the count update and the refresh of one action's join classes
+are numba kernels (:func:`_met_test`, :func:`_met_count`, :func:`_met_refresh`); the
+grouped counts are derived state (``_gcounts``, the counts themselves without groups).
+
 Diagnostics: ``hypotheses_`` (feature-index tuples) and :meth:`hypothesis_names`,
 ``eliminated_step_`` (H,) (the step each was eliminated, -1 if alive), ``survivors_``,
 :meth:`survivors_at`, ``best_hypothesis_`` (the survivor with the least evidence against
@@ -95,7 +136,8 @@ it, ties to fewer features), ``fallback_``, ``disagreements_`` and ``llr_``.
 
 Choices left open by the scheme, as parameters: ``epsilon`` (agreement, L1), ``delta``
 (confidence of the test), ``M``, ``D``, ``V`` (values a feature may take), ``hypotheses``
-(an explicit list instead of all subsets with |S| <= D) and ``challenger``.
+(an explicit list instead of all subsets with |S| <= D), ``challenger`` and
+``outcome_groups``.
 """
 
 from __future__ import annotations
@@ -390,16 +432,27 @@ class MetRAMRmax(AgentBase):
         hypotheses: explicit feature subsets instead of all with |S| <= D (indices or
             names; see :func:`parse_hypotheses`).
         challenger: use the per-state model as a challenger in the test (default True).
+        outcome_groups: (l,) int, the test group of each outcome (values 0..G-1, each
+            used); default None, one group per outcome.
         gamma: discount in [0, 1] (default 1).
         seed: seed or ``numpy.random.Generator`` for tie-breaking.
         planner: "policy-iteration" or "value-iteration" (default: as RAM-Rmax).
         tol, max_iter: planner tolerance and iteration cap.
+        prior: a :class:`~ramrl.agents.type_model.TypeModel`, the path of its file, or
+            None (module docstring, "Starting from a prior").
+        prior_weight: w > 0: the prior's counts times w are the pseudo-counts.
+        prior_type_names: (n,) str, each state's type name in the prior's vocabulary
+            (needed with a prior; ``from_ram`` takes the RAM's).
+        action_names, outcome_names: this agent's names, to match a prior by name.
 
     Attributes (learned state):
         counts_: (H, K, m, l) outcome counts of each hypothesis' types; z_ (H, K, m).
         state_counts_, state_z_: (n, m, l) and (n, m), the per-state (challenger) counts.
-        sel_counts_, sel_z_: (H, H + 1, K, m, l) and (H, H + 1, K, m), the counts of the
-            samples selected for each pair (i, j), in i's types (column H: the challenger).
+        sel_counts_, sel_z_: (H, H + 1, K, m, G) and (H, H + 1, K, m), the grouped counts
+            of the samples selected for each pair (i, j), in i's types (column H: the
+            challenger); armed_ (H, H + 1, K, m) bool: (i, j) have disagreed in that
+            context (every later sample there is selected).
+        pseudo_: (H, K, m, l) the prior's pseudo-counts (None without a prior).
         log_forecast_, log_max_lik_: (H, H + 1), the two terms of Lambda (``llr_``).
         disagreements_: (H, H + 1) the number of samples selected for each pair.
         eliminated_step_: (H,) int, the step at which each hypothesis was eliminated (-1
@@ -860,6 +913,51 @@ class MetRAMRmax(AgentBase):
         if self._term[s]:
             raise StateError(f"observe() from terminal state {s}: the episode had ended")
         match = self._matching_outcomes(s, a, s2, info)
+        journal = self._journal(s, a)
+        try:
+            self._update(s, a, match)
+        except BaseException:
+            self._undo(journal)
+            raise
+
+    def _snapshot(self) -> tuple:
+        """observe's snapshot (:meth:`AgentBase._snapshot`): the attribute dict and the RNG
+        state only. :meth:`_observe` itself journals the array entries one sample can change
+        and puts them back if the update fails (:meth:`_journal`); copying every array per
+        step, the base class's way, costs far more than the step on the robot's 16,001
+        states (its per-state counts alone are 22 MB)."""
+        return dict(self.__dict__), {}, self.rng_.bit_generator.state
+
+    def _journal(self, s: int, a: int) -> list[tuple[np.ndarray, Any, np.ndarray]]:
+        """(array, index, copy) of every entry a sample of (s, a) can change in place; the
+        arrays a rebuild replaces are new objects, which the attribute dict restores."""
+        H = self.n_hypotheses
+        hs = np.arange(H)
+        types = self._kappa_h[:, s]
+        pair = (hs[:, None], np.arange(H + 1)[None, :], types[:, None], a)
+        if self._finest < 0:
+            rows = np.flatnonzero(self._rep == s)
+        else:
+            rows = np.flatnonzero(self._kappa_h[self._finest, self._rep]
+                                  == self._kappa_h[self._finest, s])
+        index: list[tuple[np.ndarray, Any]] = [
+            (self.counts_, (hs, types, a)), (self.z_, (hs, types, a)),
+            (self.state_counts_, (s, a)), (self.state_z_, (s, a)),
+            (self.sel_counts_, pair), (self.sel_z_, pair), (self.armed_, pair),
+            (self.log_forecast_, ...), (self.log_max_lik_, ...), (self.disagreements_, ...),
+            (self.eliminated_step_, ...), (self.known_join_, (slice(None), a)),
+            (self.t_join_, (rows, a)), (self.Q_, ...), (self.V_, ...), (self.policy_, ...)]
+        if self._grouped:
+            index += [(self._gcounts, (hs, types, a)), (self._state_gcounts, (s, a))]
+        return [(arr, idx, np.array(arr[idx], copy=True)) for arr, idx in index]
+
+    @staticmethod
+    def _undo(journal: list[tuple[np.ndarray, Any, np.ndarray]]) -> None:
+        for arr, idx, old in journal:
+            arr[idx] = old
+
+    def _update(self, s: int, a: int, match: np.ndarray) -> None:
+        """The test, lines 8-10 and the replan for one validated sample."""
         self.steps_ += 1
         start = time.perf_counter()
         add = match / match.sum()

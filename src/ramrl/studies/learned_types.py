@@ -20,13 +20,19 @@ per unit under ``units/`` so that an interrupted run resumes:
   F = 5. ``sweep_seeds`` seeds (default 5) x ``runs``. Runs to the elbow and seconds per
   step, against the number of hypotheses H, with a fitted curve.
 
-The elbow is Figure 4's (:func:`ramrl.studies.figure4.elbow`): the first run after which the
-greedy policy's exact value stays >= 0.9 V*(start). The targets of the issue are checked in
-``summary.json`` / ``summary.md``, each marked met or not.
+Two elbows are reported. Figure 4's (:func:`ramrl.studies.figure4.elbow`, unchanged): the
+first run after which the greedy policy's exact value stays >= 0.9 V*(start); it is
+undefined for a learner that ends below 0.9 V*, as RAM-Rmax with kappa given does in most
+ice-maze experiments. The target "median elbow <= 2x RAM-Rmax's" is therefore checked on
+:func:`elbow_own`, the first run after which the value never falls more than 0.1 V* below
+the learner's own final value (always defined), read beside the cumulative-reward target.
+The targets of the issue are checked in ``summary.json`` / ``summary.md``, each marked met
+or not.
 
 * **robot**: MetRAMRmax (D = 1, the robot's 8 candidate features
-  :attr:`ramrl.envs.robot.RobotNavigationEnv.features`) vs RAM-Rmax with kappa given (the
-  robot's own types; Figure 5's unit, :func:`ramrl.studies._robot.run_unit`) on
+  :attr:`ramrl.envs.robot.RobotNavigationEnv.features`, the test on
+  :func:`robot_outcome_groups`) vs RAM-Rmax with kappa given (the robot's own types) and
+  Rmax (both Figure 5's unit, :func:`ramrl.studies._robot.run_unit`) on
   ``RobotNavigationEnv`` at Figure 5's settings: M = 4, gamma = 1, ``robot_runs`` runs
   (default 50), ``robot_experiments`` seeds (default 10), 40 x 40 x 10, Figure 5's root
   seed 2007 (both learners of an experiment face the same seeds). MetRAMRmax counts the
