@@ -937,9 +937,10 @@ def reproduce_learned_types(out_dir: str | os.PathLike, *, quick: bool = False,
     atomic_write_json(cfg_path, config)
     units = learned_types_units(root_seed=root_seed, **preset)
     robot_units = [u for u in units if u.part == "robot"]
-    table = _run_units(out, [u for u in units if u.part != "robot"], workers, progress)
+    # The robot part first: its units are the longest, and an interrupted run resumes.
     robot = (_run_units(out, robot_units, workers, progress) if robot_units
              else pd.DataFrame())
+    table = _run_units(out, [u for u in units if u.part != "robot"], workers, progress)
     v_star = _v_star()
     summary = summarize(table, v_star)
     summary["robot"] = summarize_robot(robot) if len(robot) else {}
