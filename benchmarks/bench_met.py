@@ -2,8 +2,8 @@
 
 Usage (from the repo root)::
 
-    .venv/bin/python benchmarks/bench_met.py [--repeats 5] [--runs 100] [--robot-steps 1500]
-                                             [--json out.json]
+    .venv/bin/python benchmarks/bench_met.py [--repeats 5] [--runs 100] [--json out.json]
+                                             [--robot [--robot-steps 300]]
 
 Two worlds, each learner a fresh agent with a fixed seed per repeat (every repeat replays
 the same trajectory; a first untimed run warms numba's caches):
@@ -13,9 +13,11 @@ the same trajectory; a first untimed run warms numba's caches):
    ``act`` + ``env.step`` + ``observe`` (no per-run policy evaluation), for MetRAMRmax and
    RAM-Rmax (kappa given) through the same Gymnasium loop, and RAM-Rmax's compiled loop
    (``ramrl.experiments.runner._compiled_episode``, the loop Figure 4 runs).
-2. **Robot** (``RobotNavigationEnv`` at 40 x 40 x 10, Figure 5's settings: M = 4, gamma =
-   1): the study's ``RobotMetRAMRmax`` (F = 8, D = 1) and RAM-Rmax (kappa given,
-   ``outcome_source="info"``) through the Gymnasium loop, for ``--robot-steps`` steps.
+2. **Robot** (``--robot``; ``RobotNavigationEnv`` at 40 x 40 x 10, Figure 5's settings:
+   M = 4, gamma = 1): the study's ``RobotMetRAMRmax`` (F = 8, D = 1, the test on
+   ``robot_outcome_groups``) and RAM-Rmax (kappa given, ``outcome_source="info"``) through
+   the Gymnasium loop, for ``--robot-steps`` steps. Both replan on (nearly) every step once
+   their pairs are known, a sparse solve over 16,001 states, so this part takes minutes.
 
 Per-step time = repeat wall time / steps; the table gives the median over repeats and the
 ratios against RAM-Rmax measured in the same run. Results: docs/performance.md.
@@ -120,8 +122,8 @@ def main(argv: list[str] | None = None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--repeats", type=int, default=5)
     p.add_argument("--runs", type=int, default=100)
-    p.add_argument("--robot-steps", type=int, default=1500)
-    p.add_argument("--skip-robot", action="store_true")
+    p.add_argument("--robot", action="store_true")
+    p.add_argument("--robot-steps", type=int, default=300)
     p.add_argument("--json", default=None)
     a = p.parse_args(argv)
     res: dict = {"machine": f"{platform.processor() or platform.machine()}, "
@@ -137,7 +139,7 @@ def main(argv: list[str] | None = None) -> dict:
     print(f"ice maze, {a.runs} runs, median of {a.repeats}: MetRAMRmax {met * 1e3:.4f} ms/step, "
           f"RAM-Rmax (same loop) {ram_py * 1e3:.4f}, RAM-Rmax compiled {ram_c * 1e3:.4f}; "
           f"ratios {met / ram_py:.2f}x (same loop), {met / ram_c:.2f}x (vs compiled)")
-    if not a.skip_robot:
+    if a.robot:
         rmet = _median_per_step(_robot_loop, a.repeats, "met", a.robot_steps, 2007)
         rram = _median_per_step(_robot_loop, a.repeats, "ram", a.robot_steps, 2007)
         res["robot"] = {"met_ram_rmax": rmet, "ram_rmax": rram, "ratio": rmet / rram,

@@ -497,6 +497,15 @@ class MetRAMRmax(AgentBase):
     state_z_: np.ndarray
     sel_counts_: np.ndarray
     sel_z_: np.ndarray
+    armed_: np.ndarray
+    pseudo_: np.ndarray | None
+    n_groups_: int
+    _groups: np.ndarray
+    _grouped: bool
+    _group_matrix: np.ndarray
+    _possible_g: np.ndarray
+    _gcounts: np.ndarray
+    _state_gcounts: np.ndarray
     log_forecast_: np.ndarray
     log_max_lik_: np.ndarray
     disagreements_: np.ndarray
@@ -782,8 +791,10 @@ class MetRAMRmax(AgentBase):
         vocab, per_state = np.unique(np.asarray([str(x) for x in names], dtype=object),
                                      return_inverse=True)
         live = ~term
+        action_names = tuple(self.action_names or ())
+        outcome_names = tuple(self.outcome_names or ())
         prior_counts, _ = prior.counts_by_name(
-            tuple(vocab.tolist()), tuple(self.action_names), tuple(self.outcome_names),
+            tuple(vocab.tolist()), action_names, outcome_names,
             live=np.isin(np.arange(vocab.size), per_state[live]))
         H, K = self._kappa_h.shape[0], self.counts_.shape[1]
         pseudo = np.zeros((H, K, m, l))
