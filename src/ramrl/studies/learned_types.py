@@ -1004,9 +1004,10 @@ def command(out: str, quick: bool, experiments: int | None, runs: int | None,
     """Learned types (issue 13): MetRAMRmax vs RAM-Rmax (kappa given) vs Rmax, ice maze
     and robot.
 
-    The default run (10 x 500 main, 50 identification seeds, F and D sweeps of 5 seeds) is
-    hours of CPU on one core (docs/learned-types.md states the measured wall time);
-    --quick takes well under a minute. Writes episodes.parquet/csv (main comparison,
+    The default run (10 x 500 main, 50 identification seeds, F and D sweeps of 5 seeds,
+    the robot 10 x 50 at 40x40x10) takes about 80 minutes with one worker on a shared
+    2-core machine, three quarters of it Figure 5's RAM-Rmax robot units (estimated from
+    measured unit times, docs/learned-types.md); --quick takes well under a minute. Writes episodes.parquet/csv (main comparison,
     Figure 4's columns), all_units.parquet, learned-types*.png/svg, summary.md/json.
     Re-running the same command resumes.
     """
