@@ -111,3 +111,9 @@ def test_robot_outcome_groups_split_by_progress():
     t = env.ram.t
     gm = np.eye(3)[g]
     assert (np.abs(t[0] @ gm - t[1] @ gm).sum(axis=1) > 1.4).all()
+    import pytest
+
+    from ramrl.errors import ValidationError
+
+    with pytest.raises(ValidationError, match="groups"):
+        robot_outcome_groups(env, 0)

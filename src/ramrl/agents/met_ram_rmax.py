@@ -222,11 +222,6 @@ def parse_hypotheses(spec: str | Sequence[Sequence[int | str]] | None,
     return out
 
 
-def _xlogx(x: np.ndarray) -> np.ndarray:
-    """x ln x with 0 ln 0 = 0."""
-    return np.where(x > 0, x * np.log(np.where(x > 0, x, 1.0)), 0.0)
-
-
 def _canonical(hyps: list[tuple[int, ...]]) -> str:
     return ";".join("+".join(map(str, S)) if S else "-" for S in hyps)
 
@@ -240,6 +235,7 @@ def _group_matrix(groups: np.ndarray, G: int) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _xlogx1(x):
+    """x ln x with 0 ln 0 = 0."""
     return x * math.log(x) if x > 0.0 else 0.0
 
 

@@ -265,8 +265,10 @@ def robot_outcome_groups(env: Any, groups: int = ROBOT_OUTCOME_GROUPS) -> np.nda
     them apart: in the true model the wood-cloth L1 distance of the grouped outcome
     distributions is 1.57, 1.58, 1.60 (turn-left, turn-right, forward) with 3 groups
     against 1.57, 1.58, 1.79 over the 58 outcomes (docs/learned-types.md)."""
+    from ramrl.errors import ValidationError
+
     if isinstance(groups, bool) or not isinstance(groups, int) or groups < 1:
-        raise click.BadParameter(f"groups must be an integer >= 1, got {groups!r}")
+        raise ValidationError(f"groups must be an integer >= 1, got {groups!r}")
     motion = np.asarray(env.outcomes.motion, dtype=float)
     p = env.params
     progress = np.abs(motion[:, 0]) / p.forward_step + np.abs(motion[:, 2]) / p.turn_step
@@ -1007,8 +1009,9 @@ def command(out: str, quick: bool, experiments: int | None, runs: int | None,
     The default run (10 x 500 main, 50 identification seeds, F and D sweeps of 5 seeds,
     the robot 10 x 50 at 40x40x10) takes about 80 minutes with one worker on a shared
     2-core machine, three quarters of it Figure 5's RAM-Rmax robot units (estimated from
-    measured unit times, docs/learned-types.md); --quick takes well under a minute. Writes episodes.parquet/csv (main comparison,
-    Figure 4's columns), all_units.parquet, learned-types*.png/svg, summary.md/json.
+    measured unit times, docs/learned-types.md); --quick takes well under a minute.
+    Writes episodes.parquet/csv (main comparison, Figure 4's columns), all_units.parquet,
+    learned-types*.png/svg, summary.md/json.
     Re-running the same command resumes.
     """
     result = reproduce_learned_types(out, quick=quick, experiments=experiments, runs=runs,
