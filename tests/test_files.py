@@ -52,13 +52,21 @@ def test_pipe_with_writer_is_read_to_its_end(tmp_path: Path) -> None:
         with open(fifo, "w") as fh:
             fh.write("hello")
 
-    thread = threading.Thread(target=write)
+    thread = threading.Thread(target=write, daemon=True)
     thread.start()
     try:
         # The writer may open after us: then the read sees EOF at once or the text.
         text = read_text_limited(fifo, 10, "config", _err)
     finally:
-        thread.join(timeout=5)
+        # A writer that opens after our read has closed the FIFO blocks in open() until
+        # somebody reads: be that reader, or the thread outlives the test (and, were it
+        # not a daemon, the interpreter would wait for it at exit).
+        fd = os.open(fifo, os.O_RDONLY | os.O_NONBLOCK)
+        try:
+            thread.join(timeout=5)
+        finally:
+            os.close(fd)
+    assert not thread.is_alive()
     assert text in ("", "hello")
 
 
