@@ -1007,9 +1007,9 @@ def command(out: str, quick: bool, experiments: int | None, runs: int | None,
     and robot.
 
     The default run (10 x 500 main, 50 identification seeds, F and D sweeps of 5 seeds,
-    the robot 10 x 50 at 40x40x10) takes about 80 minutes with one worker on a shared
-    2-core machine, three quarters of it Figure 5's RAM-Rmax robot units (estimated from
-    measured unit times, docs/learned-types.md); --quick takes well under a minute.
+    the robot 10 x 50 at 40x40x10) took 20 minutes with --workers 2 on a shared 2-core
+    machine (docs/learned-types.md; about twice that with one worker); --quick takes well
+    under a minute.
     Writes episodes.parquet/csv (main comparison, Figure 4's columns), all_units.parquet,
     learned-types*.png/svg, summary.md/json.
     Re-running the same command resumes.
