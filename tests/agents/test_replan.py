@@ -313,3 +313,21 @@ def test_iterative_policy_value_equals_the_lu_one(monkeypatch):
     swept = [runner.policy_value(ram, Q, start) for Q in qs]
     assert not np.isnan(lu[1:]).any()
     np.testing.assert_allclose(swept, lu, atol=1e-12)           # NaN where the LU says NaN
+
+
+def test_snapshots_skip_only_the_arrays_the_class_never_changes():
+    env = env_of(random_layout(4, 5, 3, 0.1))
+    ram = env.unwrapped.ram
+    for agent, fixed in ((RAMRmax.from_ram(ram, r_max=1.0, M=2, seed=0),
+                          {"_kappa", "_eta", "_eta_safe"}),
+                         (Rmax.from_ram(ram, r_max=1.0, M=2, seed=0), {"_kappa"})):
+        run_episodes(env, agent, 2, env_seed=0, compiled=False)
+        _, copies, _ = agent._snapshot()
+        copied = {name for name, value in agent.__dict__.items() if id(value) in copies}
+        arrays = {name for name, value in agent.__dict__.items()
+                  if type(value) is np.ndarray}
+        assert copied == arrays - fixed
+        before = {name: agent.__dict__[name].copy() for name in fixed}
+        run_episodes(env, agent, 3, env_seed=1, compiled=False)   # observe() never writes them
+        for name in fixed:
+            np.testing.assert_array_equal(agent.__dict__[name], before[name])

@@ -152,6 +152,11 @@ class AgentBase:
     #: an array name -> the entry it starts as a copy of; a scalar name -> its value.
     _v1_array_defaults: ClassVar[dict[str, str]] = {}
     _v1_scalar_defaults: ClassVar[dict[str, Any]] = {}
+    #: Array attributes the class never changes after the constructor (its copies of the
+    #: model's structure): a failed call cannot have touched them, so :meth:`_snapshot`
+    #: does not copy them (on the 60x60x16 robot, RAM-Rmax's eta copies alone were 54 MB
+    #: per step).
+    _fixed_arrays: ClassVar[tuple[str, ...]] = ()
     _episode_open: bool = False
     rng_: np.random.Generator
 
@@ -227,8 +232,9 @@ class AgentBase:
         """Everything a failed call must put back: the attribute dict, a copy of every
         array attribute, and the RNG state (a few microseconds on the paper's problems)."""
         saved = dict(self.__dict__)
+        fixed = {id(saved[name]) for name in self._fixed_arrays if name in saved}
         copies = {id(value): (value, value.copy()) for value in saved.values()
-                  if type(value) is np.ndarray}
+                  if type(value) is np.ndarray and id(value) not in fixed}
         return saved, copies, self.rng_.bit_generator.state
 
     def _restore(self, snapshot: tuple) -> None:

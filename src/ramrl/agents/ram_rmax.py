@@ -400,6 +400,8 @@ class RAMRmax(AgentBase):
     # A version-1 checkpoint was saved right after a solve of its counts ("every").
     _v1_array_defaults: ClassVar[dict[str, str]] = {"z_last": "z"}
     _v1_scalar_defaults: ClassVar[dict[str, Any]] = {"plan_certified": 0}
+    # kappa and eta are the given structure (Rmax, which learns eta, overrides this).
+    _fixed_arrays: ClassVar[tuple[str, ...]] = ("_kappa", "_eta", "_eta_safe")
 
     def __init__(self, kappa, eta, reward, terminal, *, r_max: float, M: int = 5,
                  gamma: float = 1.0, seed: int | np.random.Generator | None = None,

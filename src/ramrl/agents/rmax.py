@@ -45,6 +45,8 @@ class Rmax(RAMRmax):
         eta_: (n, L) int, the successors observed from each state, -1 in unused slots.
     """
 
+    # Its eta slots are learned in place (and grow): only kappa (the identity) is fixed.
+    _fixed_arrays: ClassVar[tuple[str, ...]] = ("_kappa",)
     # slots is a run parameter: only the initial capacity of the slot table, which grows;
     # replan only decides when the model is re-solved, not what the model is.
     _model_params: ClassVar[tuple[str, ...]] = (
