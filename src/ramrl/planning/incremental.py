@@ -151,6 +151,16 @@ def _residual(x, rhs_kind, policy, kappa, eta, t, reward, term, term_value, gamm
 
 
 @numba.njit(cache=True)
+def _scale(x):
+    """max(1, max |x|): what the relative residual tolerances are relative to."""
+    scale = 1.0
+    for s in range(x.shape[0]):
+        if abs(x[s]) > scale:
+            scale = abs(x[s])
+    return scale
+
+
+@numba.njit(cache=True)
 def _refine(x, rhs_kind, lu, policy, kappa, eta, t, reward, term, term_value, gamma, known,
             r_max, rel_tol, max_steps):
     """Iterative refinement of x for A x = b with the LU of a nearby matrix.
@@ -164,10 +174,7 @@ def _refine(x, rhs_kind, lu, policy, kappa, eta, t, reward, term, term_value, ga
     for it in range(max_steps + 1):
         rn = _residual(x, rhs_kind, policy, kappa, eta, t, reward, term, term_value, gamma,
                        known, r_max, res)
-        scale = 1.0
-        for s in range(n):
-            if abs(x[s]) > scale:
-                scale = abs(x[s])
+        scale = _scale(x)
         if rn <= rel_tol * scale:
             return it, True, rn
         if not (rn < 0.25 * prev) or it == max_steps:
@@ -216,10 +223,7 @@ def _gmres(x, rhs_kind, lu, policy, kappa, eta, t, reward, term, term_value, gam
     for _cycle in range(restarts + 1):
         rn = _residual(x, rhs_kind, policy, kappa, eta, t, reward, term, term_value, gamma,
                        known, r_max, r)
-        scale = 1.0
-        for s in range(n):
-            if abs(x[s]) > scale:
-                scale = abs(x[s])
+        scale = _scale(x)
         tol = rel_tol * scale
         if rn <= tol:
             return total, True
@@ -274,10 +278,7 @@ def _gmres(x, rhs_kind, lu, policy, kappa, eta, t, reward, term, term_value, gam
         x += z
     rn = _residual(x, rhs_kind, policy, kappa, eta, t, reward, term, term_value, gamma,
                    known, r_max, r)
-    scale = 1.0
-    for s in range(n):
-        if abs(x[s]) > scale:
-            scale = abs(x[s])
+    scale = _scale(x)
     return total, rn <= rel_tol * scale
 
 

@@ -4,22 +4,21 @@ Policy iteration (Algorithm 1, lines 11-17, solved as :func:`ramrl.solve` does) 
 exact evaluation of each policy. Below :data:`ITERATIVE_MIN` states ramrl factorizes
 I - gamma P_pi (dense or sparse LU). Above it the LU's fill makes that the cost and the
 memory of the whole run (on a 1000 x 1000 grid, SuperLU's factors alone exceed 1 GB), so
-this module evaluates by **Gauss-Seidel sweeps in exit order**: the states sorted by their
-breadth-first distance to an *exit* (a terminal state, or a state whose policy action is
-unknown and valued r_max) along the reversed transitions of the policy. A state is then
-updated after the states its likely successors lead through on the way out, so one sweep
-carries values along every shortest path; the remaining error (slips sideways, loops)
-shrinks geometrically per sweep. Sweeps stop when the *true* residual
-max |b + gamma P_pi V - V| is below ``rel_tol * max(1, max |V|)`` (checked, not inferred
-from the last change); the value error is at most the policy's largest expected number of
-steps times that residual (about 1e-10 at n = 10^6 with the default 1e-14, against
-``TIE_TOL = 1e-9``).
+this module evaluates **component by component** (:func:`evaluate_scc`): the policy's
+transition graph is split into strongly connected components (:func:`tarjan_scc`), which
+are solved in topological order, each a direct solve given the final values of the
+components it leads to (profile elimination up to :data:`DENSE_BLOCK` states, one SuperLU
+call on the block above). On grid worlds a near-optimal policy has many small components,
+so an evaluation costs O(n) plus small dense solves, and it is exact up to rounding. A
+component that nothing leaves is a closed class: the policy is improper (at gamma = 1) and
+is repaired, as :func:`ramrl.solve` does.
 
-:func:`iterative_policy_iteration` starts with value iteration in the same order (all
-actions, to a loose tolerance) from the given values, takes its greedy policy (keeping the
-given actions within the tie tolerance), and then runs policy iteration with the sweeping
-evaluation until the policy is stable: the same answer, in the tie-set sense, as
-:func:`ramrl.solve`'s sparse policy iteration, without any n x n factor. Memory is O(n l).
+:func:`iterative_policy_iteration` starts with value-iteration sweeps (all actions; from a
+cold start in breadth-first order from the best exits, :func:`exit_order`) until the greedy
+policy settles, takes that policy (keeping the given actions within the tie tolerance), and
+then runs policy iteration with these evaluations until the policy is stable: the same
+answer, in the tie-set sense, as :func:`ramrl.solve`'s sparse policy iteration, without
+any n x n factor. Memory is O(n l).
 """
 
 from __future__ import annotations
@@ -31,19 +30,15 @@ import scipy.sparse as sp
 from ramrl._linalg import solve_mmatrix_profile
 from ramrl.planning.kernels import fold_known, improve_policy, ram_backup, repair_proper
 
-__all__ = ["DENSE_BLOCK", "ITERATIVE_MIN", "SWEEP_RESIDUAL_TOL", "evaluate_scc", "exit_order",
-           "gauss_seidel", "iterative_policy_iteration", "policy_system", "reverse_bfs",
-           "tarjan_scc", "tie_policy_value", "union_graph", "value_order"]
+__all__ = ["DENSE_BLOCK", "ITERATIVE_MIN", "evaluate_scc", "exit_order",
+           "iterative_policy_iteration", "policy_system", "reverse_bfs", "tarjan_scc",
+           "tie_policy_value", "union_graph", "value_order"]
 
 #: Above this many states, :func:`ramrl.solve`, RAM-Rmax's replanner and the runner's
-#: policy value evaluate by sweeps instead of a sparse LU. The robot's 60x60x16 setting
-#: (57,600 states) is above; the 100 x 100 grids (10^4) and everything smaller keep their
-#: factorizations (and their results, bit for bit).
+#: policy value evaluate component by component instead of by a sparse LU. The robot's
+#: 60x60x16 setting (57,600 states) is above; the 100 x 100 grids (10^4) and everything
+#: smaller keep their factorizations (and their results, bit for bit).
 ITERATIVE_MIN = 50_000
-#: Relative true residual to which evaluations are swept.
-SWEEP_RESIDUAL_TOL = 1e-14
-#: Sweeps allowed per evaluation before giving up (the caller falls back).
-MAX_SWEEPS = 200_000
 #: Value-iteration sweeps (in value order) before the first evaluation: at most this many,
 #: until no value changes by more than VI_TOL (relative). Measured on generated 1000 x 1000
 #: worlds from a cold start: 200 sweeps left 81 evaluations to do, 400 left 5 (an
@@ -173,69 +168,6 @@ def reverse_bfs(indptr, indices, sources):
                 queue[tail] = s
                 tail += 1
     return queue[:tail].copy(), seen
-
-
-@numba.njit(cache=True)
-def _residual_csr(indptr, indices, data, b, V):
-    big = 0.0
-    for s in range(V.shape[0]):
-        acc = b[s]
-        for e in range(indptr[s], indptr[s + 1]):
-            acc += data[e] * V[indices[e]]
-        if indptr[s + 1] > indptr[s]:
-            r = abs(acc - V[s])
-        elif V[s] == b[s]:
-            r = 0.0
-        else:
-            r = abs(b[s] - V[s])
-        if r > big or r != r:
-            big = r
-    return big
-
-
-@numba.njit(cache=True)
-def gauss_seidel(indptr, indices, data, b, order, V, rel_tol, max_sweeps):
-    """Sweep V <- b + (gamma P) V in ``order`` until the true residual is at most
-    ``rel_tol * max(1, max |V|)``. Returns (sweeps, residual, converged)."""
-    n = V.shape[0]
-    for s in range(n):
-        if indptr[s + 1] == indptr[s]:
-            V[s] = b[s]
-    sweeps = 0
-    res = np.inf
-    while sweeps < max_sweeps:
-        delta = 0.0
-        scale = 1.0
-        for q in range(n):
-            s = order[q]
-            if indptr[s + 1] == indptr[s]:
-                continue
-            acc = b[s]
-            diag = 0.0
-            for e in range(indptr[s], indptr[s + 1]):
-                j = indices[e]
-                if j == s:
-                    diag += data[e]      # a bump into a wall: solved for, not iterated
-                else:
-                    acc += data[e] * V[j]
-            if diag >= 1.0:
-                return sweeps, np.nan, False     # an improper row: the caller falls back
-            if diag != 0.0:
-                acc /= 1.0 - diag
-            d = abs(acc - V[s])
-            if d > delta or d != d:
-                delta = d
-            V[s] = acc
-            if abs(acc) > scale:
-                scale = abs(acc)
-        sweeps += 1
-        if delta != delta:
-            return sweeps, np.nan, False
-        if delta <= rel_tol * scale:
-            res = _residual_csr(indptr, indices, data, b, V)
-            if res <= rel_tol * scale:
-                return sweeps, res, True
-    return sweeps, res, False
 
 
 @numba.njit(cache=True)
