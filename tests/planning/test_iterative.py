@@ -108,12 +108,14 @@ def test_solve_uses_it_above_the_threshold_and_agrees(monkeypatch):
 @settings(max_examples=40, deadline=None)
 @given(n=st.integers(1, 60), density=st.floats(0.0, 0.2), seed=st.integers(0, 10_000))
 def test_reverse_bfs_reaches_what_scipy_reaches(n, density, seed):
-    from ramrl.planning.evaluation import _reach_backward
-
     indptr, indices = random_graph(n, density, seed)
     sources = np.random.default_rng(seed).random(n) < 0.1
     order, seen = iterative.reverse_bfs(indptr, indices, sources)
     G = sp.csr_matrix((np.ones(indices.size), indices, indptr), shape=(n, n))
-    np.testing.assert_array_equal(seen, _reach_backward(G, sources))
+    expect = np.zeros(n, bool)                # scipy: from each source along reversed edges
+    for src in np.flatnonzero(sources):
+        expect[csgraph.breadth_first_order(G.T.tocsr(), src, directed=True,
+                                           return_predecessors=False)] = True
+    np.testing.assert_array_equal(seen, expect)
     assert sorted(order.tolist()) == np.flatnonzero(seen).tolist()
     assert set(order[:sources.sum()].tolist()) == set(np.flatnonzero(sources).tolist())

@@ -10,7 +10,6 @@ from typing import Literal
 
 import numpy as np
 import scipy.sparse as sp
-import scipy.sparse.csgraph as csgraph
 import scipy.sparse.linalg as spla
 
 from ramrl import _validate as v
@@ -25,6 +24,7 @@ from ramrl.planning._inputs import (
     _ram_policy_matrix,
     _solve_linear,
 )
+from ramrl.planning.iterative import reverse_bfs
 from ramrl.ram import RAM
 
 __all__ = ["PolicyEvaluation", "evaluate_policy", "expected_horizon_tolerance"]
@@ -52,18 +52,12 @@ class PolicyEvaluation:
 
 
 def _reach_backward(adj: sp.csr_matrix, sources: np.ndarray) -> np.ndarray:
-    """States with a positive-probability path (length >= 0) to any of ``sources``."""
-    n = adj.shape[0]
-    if not sources.any():
-        return np.zeros(n, dtype=bool)
-    # Reverse graph plus a super-source n connected to all sources.
-    rev = sp.bmat([[adj.T.tocsr().astype(bool).astype(np.int8), None],
-                   [sp.csr_matrix(sources.astype(np.int8)[None, :]), None]], format="csr")
-    rev = sp.csr_matrix((rev.data, rev.indices, rev.indptr), shape=(n + 1, n + 1))
-    order = csgraph.breadth_first_order(rev, n, directed=True, return_predecessors=False)
-    out = np.zeros(n + 1, dtype=bool)
-    out[order] = True
-    return out[:n]
+    """States with a positive-probability path (length >= 0) to any of ``sources`` (every
+    stored entry of ``adj`` is an edge): :func:`ramrl.planning.iterative.reverse_bfs`."""
+    adj = sp.csr_matrix(adj)
+    _, reached = reverse_bfs(adj.indptr.astype(np.int64), adj.indices.astype(np.int64),
+                             np.asarray(sources, dtype=bool))
+    return reached
 
 
 def evaluate_policy(model: RAM | MDP, policy: np.ndarray, *, gamma: float = 1.0,
