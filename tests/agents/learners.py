@@ -17,6 +17,21 @@ import ramrl.envs  # noqa: F401  (registers the envs)
 from ramrl.agents import Explorer, KappaOnlyRmax, QLearning, RAMRmax, Rmax
 from ramrl.envs.combination_lock import CombinationLockEnv, knowledge
 
+
+def small_maze(slip: float = 0.1) -> str:
+    """Layout text of the 3 x 4 maze with one pit that the prior and change-detection
+    tests share (step reward -0.05)."""
+    return f"slip: {slip}\nstep_reward: -0.05\n" + """\
++-+-+-+-+
+|. . . S|
++ +-+ + +
+|.|O . .|
++ + + +-+
+|G . . .|
++-+-+-+-+
+"""
+
+
 SMALL = """\
 +-+-+-+-+
 |. . . S|

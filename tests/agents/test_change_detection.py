@@ -4,6 +4,7 @@ unchanged dynamics, detection of a changed pair."""
 from __future__ import annotations
 
 import numpy as np
+from learners import small_maze
 from scipy.stats import beta
 
 from ramrl.agents import RAMRmax, TypeModel
@@ -57,17 +58,7 @@ def test_a_changed_pair_is_detected() -> None:
     assert np.median(alarms[alarms > 0]) <= 60
 
 
-SMALL = """\
-slip: 0.3
-step_reward: -0.05
-+-+-+-+-+
-|. . . S|
-+ +-+ + +
-|.|O . .|
-+ + + +-+
-|G . . .|
-+-+-+-+-+
-"""
+SMALL = small_maze(0.3)
 
 
 def test_the_agent_relearns_changed_pairs_and_replans() -> None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from learners import small_maze
 from test_checkpoints import get_meta, npy, put_meta, read_members, write_members
 from test_protocol import assert_same, everything
 
@@ -19,17 +20,7 @@ from ramrl.envs.layout import load_layout, parse_layout
 from ramrl.errors import CheckpointError
 
 MAZE = load_layout("marble_maze").ram
-SMALL = parse_layout("""\
-slip: 0.1
-step_reward: -0.05
-+-+-+-+-+
-|. . . S|
-+ +-+ + +
-|.|O . .|
-+ + + +-+
-|G . . .|
-+-+-+-+-+
-""")
+SMALL = parse_layout(small_maze())
 
 
 def _trace(agent: RAMRmax, episodes: int, seed: int) -> list[tuple[int, int]]:

@@ -7,6 +7,7 @@ import zipfile
 
 import numpy as np
 import pytest
+from learners import small_maze
 
 from ramrl.agents import RAMRmax, TypeModel
 from ramrl.envs.layout import load_layout
@@ -156,17 +157,7 @@ def test_bad_files_raise_named_errors(tmp_path) -> None:
 
 
 # -- the prior in RAM-Rmax --------------------------------------------------------------------
-SMALL = """\
-slip: 0.1
-step_reward: -0.05
-+-+-+-+-+
-|. . . S|
-+ +-+ + +
-|.|O . .|
-+ + + +-+
-|G . . .|
-+-+-+-+-+
-"""
+SMALL = small_maze()
 
 
 def _run(agent: RAMRmax, env, episodes: int, seed: int = 0) -> None:
