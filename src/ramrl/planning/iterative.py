@@ -474,16 +474,20 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
     n = kappa.shape[0]
     trapped = np.zeros(n, bool)
     x = V.copy()
-    if not np.isfinite(x).all() or not x.any():
-        indptr, indices = union_graph(kappa, eta, t, term, known)
-        exits = term | ~known[kappa].all(axis=1)
-        exit_value = np.where(term, term_value, r_max)
-        best = exits & (exit_value >= exit_value[exits].max())
-        order = exit_order(indptr, indices, best)
+    cold = not np.isfinite(x).all() or not x.any()
+    if cold:
         x[:] = np.where(term, term_value, 0.0)
-    else:
-        order = value_order(x)
     if vi_sweeps > 0:
+        # The sweep order (only the sweeps need one; warm solves of the replanner skip
+        # them): from the best exits outward on a cold start, else by value.
+        if cold:
+            indptr, indices = union_graph(kappa, eta, t, term, known)
+            exits = term | ~known[kappa].all(axis=1)
+            exit_value = np.where(term, term_value, r_max)
+            best = exits & (exit_value >= exit_value[exits].max())
+            order = exit_order(indptr, indices, best)
+        else:
+            order = value_order(x)
         # Sweep in chunks until the greedy policy settles (at most n / 1000 states change
         # their action over a chunk): from there policy iteration needs a few evaluations.
         r_eff, gt = fold_known(kappa, t, reward, term, known, r_max, gamma)
