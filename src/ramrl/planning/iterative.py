@@ -28,7 +28,13 @@ import numpy as np
 import scipy.sparse as sp
 
 from ramrl._linalg import solve_mmatrix_profile
-from ramrl.planning.kernels import fold_known, improve_policy, ram_backup, repair_proper
+from ramrl.planning.kernels import (
+    fold_known,
+    improve_policy,
+    outcome_support,
+    ram_backup,
+    repair_proper,
+)
 
 __all__ = ["DENSE_BLOCK", "ITERATIVE_MIN", "evaluate_scc", "exit_order",
            "iterative_policy_iteration", "policy_system", "reverse_bfs", "tarjan_scc",
@@ -54,15 +60,14 @@ def policy_system(policy, kappa, eta, t, reward, term, term_value, gamma, known,
                   trapped):
     """CSR of gamma P_pi (fixed rows empty) and b. Fixed rows: terminal (b = value),
     unknown policy action (b = r_max, Algorithm 1 line 14), trapped (b = -inf)."""
-    n, l = eta.shape
+    n = eta.shape[0]
+    support, count = outcome_support(t)
     indptr = np.zeros(n + 1, np.int64)
     for s in range(n):
         c = kappa[s]
         cnt = 0
         if not term[s] and not trapped[s] and known[c, policy[s]]:
-            for o in range(l):
-                if t[c, policy[s], o] > 0.0:
-                    cnt += 1
+            cnt = count[c, policy[s]]
         indptr[s + 1] = indptr[s] + cnt
     indices = np.empty(indptr[n], np.int64)
     data = np.empty(indptr[n])
@@ -79,12 +84,11 @@ def policy_system(policy, kappa, eta, t, reward, term, term_value, gamma, known,
         else:
             b[s] = reward[c, a]
             pos = indptr[s]
-            for o in range(l):
-                p = t[c, a, o]
-                if p > 0.0:
-                    indices[pos] = eta[s, o]
-                    data[pos] = gamma * p
-                    pos += 1
+            for j in range(count[c, a]):
+                o = support[c, a, j]
+                indices[pos] = eta[s, o]
+                data[pos] = gamma * t[c, a, o]
+                pos += 1
     return indptr, indices, data, b
 
 

@@ -26,6 +26,7 @@ __all__ = [
     "fold_known",
     "improve_policy",
     "make_proper",
+    "outcome_support",
     "ram_backup",
     "ram_evaluate_dense",
     "ram_folded_value_iteration",
@@ -185,17 +186,35 @@ def ram_value_iteration(V, kappa, eta, t, reward, term, term_value, gamma, known
 
 
 @numba.njit(cache=True)
-def _ram_q_row(s, V, kappa, eta, t, reward, gamma, known, r_max, out):
+def outcome_support(t):
+    """The outcomes each pair can have: ``support[c, a, :count[c, a]]`` are the o with
+    t(c, a, o) > 0, ascending. Loops over them instead of all l slots do the same
+    arithmetic in the same order (the robot: ~5 of 58 slots per pair)."""
+    k, m, l = t.shape
+    support = np.empty((k, m, l), np.int64)
+    count = np.zeros((k, m), np.int64)
+    for c in range(k):
+        for a in range(m):
+            j = 0
+            for o in range(l):
+                if t[c, a, o] > 0.0:
+                    support[c, a, j] = o
+                    j += 1
+            count[c, a] = j
+    return support, count
+
+
+@numba.njit(cache=True)
+def _ram_q_row(s, V, kappa, eta, t, reward, gamma, known, r_max, support, count, out):
     c = kappa[s]
     for a in range(reward.shape[1]):
         if not known[c, a]:
             out[a] = r_max
             continue
         acc = 0.0
-        for o in range(eta.shape[1]):
-            p = t[c, a, o]
-            if p > 0.0:            # skips eta = -1 slots and keeps 0 * -inf out
-                acc += p * V[eta[s, o]]
+        for j in range(count[c, a]):   # t > 0 only: skips eta = -1 slots, keeps 0 * -inf out
+            o = support[c, a, j]
+            acc += t[c, a, o] * V[eta[s, o]]
         out[a] = reward[c, a] + gamma * acc
 
 
@@ -205,11 +224,13 @@ def ram_backup(V, kappa, eta, t, reward, term, term_value, gamma, known, r_max, 
 
     Unlike the sweeps, V may hold -inf (trapped states): only outcomes with t > 0 are read.
     """
+    support, count = outcome_support(t)
     for s in range(kappa.shape[0]):
         if term[s]:
             Q[s, :] = term_value[s]
         else:
-            _ram_q_row(s, V, kappa, eta, t, reward, gamma, known, r_max, Q[s])
+            _ram_q_row(s, V, kappa, eta, t, reward, gamma, known, r_max, support, count,
+                       Q[s])
 
 
 @numba.njit(cache=True)
