@@ -1,4 +1,5 @@
-"""Exact replanning above EXACT_SMALL_MAX states and the replanning schedules (issue 11)."""
+"""Exact replanning above EXACT_SMALL_MAX states (ramrl.planning.incremental) and the
+replanning schedules (issue 11)."""
 
 from __future__ import annotations
 
@@ -74,7 +75,8 @@ def env_of(layout: str) -> gym.Env:
 
 @pytest.fixture
 def exact_path(monkeypatch):
-    """Force the large-n path (ramrl.planning.incremental) on small worlds."""
+    """Force the path above EXACT_SMALL_MAX states (ramrl.planning.incremental.exact_replan)
+    on small worlds."""
     monkeypatch.setattr(ram_rmax_module, "EXACT_SMALL_MAX", 0)
 
 
@@ -93,9 +95,9 @@ def run_checked(env, agent, steps, seed, check=lambda agent, solved: None):
     for _ in range(steps):
         a = agent.act(obs)
         obs2, r, term, trunc, info = env.step(a)
-        calls, cert = agent.plan_calls_, agent.plan_certified_
+        calls = agent.plan_calls_
         agent.observe(obs, a, r, obs2, term, trunc, info)
-        check(agent, (agent.plan_calls_ > calls, agent.plan_certified_ > cert))
+        check(agent, agent.plan_calls_ > calls)
         np.testing.assert_array_equal(ramrl.ties(agent.Q_)[live],
                                       scratch_ties(agent, ram)[live])
         obs = obs2
@@ -113,21 +115,21 @@ def test_exact_path_ties_equal_a_solve_from_scratch_after_every_step(exact_path,
                                                                       seed, slip, M, kind):
     env = env_of(random_layout(rows, cols, seed, slip))
     agent = make_agent(kind, env.unwrapped.ram, {"r_max": 1.0, "M": M}, seed)
-    assert agent._exact is not None
+    assert agent._exact_path
     run_checked(env, agent, 250, seed)
 
 
-def test_certificates_are_used_and_agree_with_the_solve_they_skipped(exact_path):
-    # A deterministic world: counts after M never move t, so the certificate must pass;
-    # a slippery one: it passes only sometimes. run_checked compares every step's tie
-    # sets (skipped or not) with a solve from scratch.
-    for slip, must in ((0.0, True), (0.1, False)):
+def test_exact_path_solves_warm_without_the_fallback(exact_path):
+    # Deterministic and slippery worlds, long runs: each warm-started policy iteration
+    # converges without ramrl.solve's fallback, and run_checked compares its tie sets with
+    # a solve from scratch after every step (when each solve happens: the schedule test).
+    for slip in (0.0, 0.1):
         env = env_of(random_layout(4, 5, 7, slip))
         agent = RAMRmax.from_ram(env.unwrapped.ram, r_max=1.0, M=2, seed=1)
         run_checked(env, agent, 1500, 1)
-        if must:
-            assert agent.plan_certified_ > 0
-        assert agent._exact.fallback == 0
+        assert agent.plan_calls_ > 0
+        assert agent.plan_certified_ == 0
+        assert agent._fallbacks == 0
 
 
 def test_compiled_loop_equals_gymnasium_loop_on_the_exact_path(exact_path):
@@ -163,7 +165,7 @@ def test_schedules_solve_exactly_at_their_events(monkeypatch, path, replan):
         c = int(ram.kappa[obs])
         was_known, z_last = bool(agent.known_[c, a]), float(agent.z_last_[c, a])
         Q_before = agent.Q_.copy()
-        calls = agent.plan_calls_ + agent.plan_certified_
+        calls = agent.plan_calls_
         agent.observe(obs, a, r, obs2, term, trunc, info)
         became_known = not was_known and bool(agent.known_[c, a])
         if replan == "every":
@@ -172,13 +174,13 @@ def test_schedules_solve_exactly_at_their_events(monkeypatch, path, replan):
             event = became_known
         else:
             event = became_known or (was_known and agent.z_[c, a] >= 2 * z_last)
-        solved = agent.plan_calls_ + agent.plan_certified_ > calls
+        solved = agent.plan_calls_ > calls
         assert solved == event
         expected += event
         solves += solved
         if not solved:        # between solves, the policy is the last solve's
             np.testing.assert_array_equal(agent.Q_, Q_before)
-        elif replan != "every" or path == "dense":
+        else:
             np.testing.assert_array_equal(ramrl.ties(agent.Q_)[live],
                                           scratch_ties(agent, ram)[live])
         obs = obs2
@@ -265,26 +267,17 @@ def test_replan_now_forces_a_solve_whatever_the_schedule(monkeypatch, path):
     np.testing.assert_array_equal(agent.z_last_, agent.z_)
 
 
-@pytest.fixture
-def iterative_path(monkeypatch):
-    """The path above ITERATIVE_MIN states (no factorization) on small worlds."""
-    from ramrl.planning import incremental
-
-    monkeypatch.setattr(ram_rmax_module, "EXACT_SMALL_MAX", 0)
-    monkeypatch.setattr(incremental, "ITERATIVE_MIN", 0)
-
-
 @settings(max_examples=8, deadline=None,
           suppress_health_check=[HealthCheck.function_scoped_fixture])
 @given(rows=st.integers(2, 5), cols=st.integers(2, 6), seed=st.integers(0, 10_000),
        slip=st.sampled_from([0.0, 0.1, 0.2]), M=st.integers(1, 4),
        replan=st.sampled_from(["every", "doubling"]))
-def test_iterative_path_ties_equal_a_solve_from_scratch(iterative_path, rows, cols, seed, slip,
-                                                        M, replan):
+def test_exact_path_ties_after_replan_now_with_each_schedule(exact_path, rows, cols, seed,
+                                                            slip, M, replan):
     env = env_of(random_layout(rows, cols, seed, slip))
     agent = make_agent("ram-rmax", env.unwrapped.ram, {"r_max": 1.0, "M": M, "replan": replan},
                        seed)
-    assert agent._exact is not None and agent._exact.iterative
+    assert agent._exact_path
     if replan == "every":
         run_checked(env, agent, 200, seed)
     else:                                   # between solves Q_ is the last solve's
@@ -294,7 +287,6 @@ def test_iterative_path_ties_equal_a_solve_from_scratch(iterative_path, rows, co
         live = ~env.unwrapped.ram.terminal_states
         np.testing.assert_array_equal(ramrl.ties(agent.Q_)[live],
                                       scratch_ties(agent, env.unwrapped.ram)[live])
-    assert agent._exact.lu is None          # nothing was factorized
 
 
 def test_iterative_policy_value_equals_the_lu_one(monkeypatch):
@@ -315,7 +307,7 @@ def test_iterative_policy_value_equals_the_lu_one(monkeypatch):
     np.testing.assert_allclose(swept, lu, atol=1e-12)           # NaN where the LU says NaN
 
 
-def test_snapshots_skip_only_the_arrays_the_class_never_changes():
+def test_snapshots_skip_only_the_arrays_that_cannot_change():
     env = env_of(random_layout(4, 5, 3, 0.1))
     ram = env.unwrapped.ram
     for agent, fixed in ((RAMRmax.from_ram(ram, r_max=1.0, M=2, seed=0),
@@ -326,7 +318,12 @@ def test_snapshots_skip_only_the_arrays_the_class_never_changes():
         copied = {name for name, value in agent.__dict__.items() if id(value) in copies}
         arrays = {name for name, value in agent.__dict__.items()
                   if type(value) is np.ndarray}
-        assert copied == arrays - fixed
+        read_only = {name for name in arrays if not agent.__dict__[name].flags.writeable}
+        assert copied == arrays - fixed - read_only
+        frozen = agent.kappa.copy()             # as the robot's validated model hands it
+        frozen.flags.writeable = False
+        agent.kappa = frozen
+        assert id(frozen) not in agent._snapshot()[1]
         before = {name: agent.__dict__[name].copy() for name in fixed}
         run_episodes(env, agent, 3, env_seed=1, compiled=False)   # observe() never writes them
         for name in fixed:

@@ -230,11 +230,14 @@ class AgentBase:
 
     def _snapshot(self) -> tuple:
         """Everything a failed call must put back: the attribute dict, a copy of every
-        array attribute, and the RNG state (a few microseconds on the paper's problems)."""
+        array attribute that can change in place, and the RNG state (a few microseconds on
+        the paper's problems). Not copied: the class's ``_fixed_arrays`` and read-only
+        arrays (a validated model's structure, e.g. the robot's 27 MB eta)."""
         saved = dict(self.__dict__)
         fixed = {id(saved[name]) for name in self._fixed_arrays if name in saved}
         copies = {id(value): (value, value.copy()) for value in saved.values()
-                  if type(value) is np.ndarray and id(value) not in fixed}
+                  if type(value) is np.ndarray and value.flags.writeable
+                  and id(value) not in fixed}
         return saved, copies, self.rng_.bit_generator.state
 
     def _restore(self, snapshot: tuple) -> None:

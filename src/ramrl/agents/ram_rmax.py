@@ -31,12 +31,10 @@ Choices the listing leaves open (all documented parameters):
   At gamma = 1 with a non-negative reward (where policy iteration does not apply) value
   iteration to ``tol`` is used instead (``planner="value-iteration"``). Up to
   ``EXACT_SMALL_MAX`` = 200 states this is today's dense solve after every count change
-  (Figure 4, bit for bit); above, :class:`ramrl.planning.incremental.ExactReplanner`
-  answers each count change with the cheapest of a certificate that no tie set can have
-  changed (then ``Q_`` stays the last solve's), a GMRES policy iteration preconditioned
-  with the last sparse LU, or a full sparse policy iteration; either way the greedy tie
-  sets after every step are those of a from-scratch :func:`ramrl.solve` (the argument is
-  in that module's docstring). Nothing n x n is stored above ``DENSE_MAX`` states.
+  (Figure 4, bit for bit); above, :func:`ramrl.planning.incremental.exact_replan`: policy
+  iteration from the last solve's policy with exact component-wise evaluations, so the
+  greedy tie sets after every solve are those of a from-scratch :func:`ramrl.solve` (that
+  module's docstring). Nothing n x n is stored above ``DENSE_MAX`` states.
 * **When to replan** (``replan=``). ``"every"`` (default): after every count change that
   can matter, as above (Algorithm 1 as written). ``"on-known"``: only when a pair becomes
   known (counts and t keep growing in between, the policy stays the last solve's; the
@@ -95,13 +93,7 @@ from ramrl.agents.base import (
 )
 from ramrl.agents.type_model import TypeModel, as_type_model
 from ramrl.errors import StateError, ValidationError
-from ramrl.planning.incremental import (
-    GMRES_MAX,
-    RESIDUAL_TOL,
-    ExactReplanner,
-    certify,
-    warm_solve,
-)
+from ramrl.planning.incremental import exact_replan
 from ramrl.planning.kernels import ram_backup, ram_solve_dense, ram_value_iteration
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL, policy_iteration
 from ramrl.ram import RAM
@@ -114,8 +106,7 @@ _PLANNERS = ("policy-iteration", "value-iteration")
 REPLAN_SCHEDULES = ("every", "on-known", "doubling")
 #: Largest n for which the exact replan is today's dense warm-started policy iteration
 #: after every count change (Figure 4's path, bit for bit); above it,
-#: :class:`ramrl.planning.incremental.ExactReplanner` (certificate, warm refinement, sparse
-#: policy iteration).
+#: :func:`ramrl.planning.incremental.exact_replan` (component-wise policy iteration).
 EXACT_SMALL_MAX = 200
 
 
@@ -232,15 +223,13 @@ def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
 
 
 @numba.njit(cache=True)
-def ram_rmax_step_exact(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
-                        known, ambiguity, freeze, M, replan, z_last, valid, new_slot, cert,
-                        lu, policy, reward, term, term_value, r_max, gamma, tie_tol, Q, V, H):
-    """observe() above ``EXACT_SMALL_MAX`` states: count, then the schedule, then the
-    certificate and the warm solve of :mod:`ramrl.planning.incremental`.
+def ram_rmax_step_exact(s, a, s_next, outcome, kappa, eta, counts, z, t_hat, known,
+                        ambiguity, freeze, M, replan, z_last):
+    """observe() above ``EXACT_SMALL_MAX`` states, up to the solve: count the outcome (lines
+    8-10), re-estimate the pair, then ask the schedule.
 
-    Returns 0 nothing to do, 1 solved warm, 2 skipped by a certificate, 3 a full solve is
-    needed (knownness changed, or the warm layers could not answer), 4 solved warm but
-    the caller should refactorize, or the negative codes of :func:`ram_rmax_step`.
+    Returns 1 a solve is needed (the caller runs :func:`ramrl.planning.incremental.
+    exact_replan`), 0 nothing to do, or the negative codes of :func:`ram_rmax_step`.
     """
     c = kappa[s]
     was_known = known[c, a]
@@ -252,23 +241,12 @@ def ram_rmax_step_exact(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, 
     if j == -2:
         return 0
     _refresh_pair(counts, z, t_hat, known, c, a, M)
-    if not known[c, a]:
-        return 0
-    if not was_known:
-        return 3               # knownness changed: always a full solve with the repair
-    if replan == 1 or (replan == 2 and z[c, a] < 2.0 * z_last[c, a]):
-        return 0
-    if not valid:
-        return 3
-    if replan == 0 and not new_slot and certify(c, a, t_hat, cert, eta_safe, gamma,
-                                                tie_tol, lu, policy, kappa, reward, term,
-                                                term_value, known, r_max, H):
-        return 2
-    w = warm_solve(cert, lu, policy, kappa, eta_safe, t_hat, reward, term, term_value, gamma,
-                   known, r_max, tie_tol, Q, V, H, z, z_last, RESIDUAL_TOL, GMRES_MAX)
-    if w == 0:
-        return 3
-    return 1 if w == 1 else 4
+    if not was_known and not known[c, a]:
+        return 0               # still unknown: Q(., a) = r_max for every state of type c
+    if was_known and known[c, a] and (
+            replan == 1 or (replan == 2 and z[c, a] < 2.0 * z_last[c, a])):
+        return 0               # the schedule waits (the policy stays the last solve's)
+    return 1
 
 
 @numba.njit(cache=True)
@@ -369,8 +347,10 @@ class RAMRmax(AgentBase):
         Q_: (n, m) the last solve's action values; V_, policy_ the matching values and
             policy.
         z_last_: (k, m) the counts at the latest solve (the "doubling" schedule).
-        plan_calls_, plan_certified_: solves, and steps answered by a certificate
-            (n > ``EXACT_SMALL_MAX``; see :mod:`ramrl.planning.incremental`).
+        plan_calls_: solves.
+        plan_certified_: steps whose solve a certificate skipped; always 0 since the
+            certificates were removed (they did not pay, :mod:`ramrl.planning.incremental`),
+            kept so that checkpoints keep their format.
         pseudo_, ref_, win_, llr_: (with a prior or the change test) the pseudo-counts
             (part of ``counts_``), the reference counts and the samples since, and the
             log likelihood ratio of each pair's change test.
@@ -509,10 +489,10 @@ class RAMRmax(AgentBase):
         self.plan_seconds_ = 0.0
         self.last_plan_iterations_ = 0
         self._episode_open = False
-        self._exact: ExactReplanner | None = None
-        self._new_slot = False
-        if n > EXACT_SMALL_MAX and self._planner_code == 0 and not self.learn_reward:
-            self._new_exact()
+        # Above EXACT_SMALL_MAX states every solve is planning.incremental.exact_replan.
+        self._exact_path = (n > EXACT_SMALL_MAX and self._planner_code == 0
+                            and not self.learn_reward)
+        self._fallbacks = 0             # exact_replan solves that needed ramrl.solve
         self._setup_transfer(ram)
 
     def _setup_transfer(self, ram: RAM) -> None:
@@ -559,11 +539,6 @@ class RAMRmax(AgentBase):
             self.ref_[self.known_] = self.counts_[self.known_]
         if self.known_.any():
             self.replan_now()
-
-    def _new_exact(self) -> None:
-        self._exact = ExactReplanner(self._kappa, self._eta_safe, self.reward_, self._term,
-                                     self.term_value_, self._r_max, self._gamma, TIE_TOL,
-                                     self.counts_.shape[0])
 
     def _meta_params(self) -> tuple[dict[str, Any], dict[str, np.ndarray], dict[str, Any]]:
         scalar, arrays, run = super()._meta_params()
@@ -677,7 +652,7 @@ class RAMRmax(AgentBase):
         c = int(self._kappa[s])
         was_known = bool(self.known_[c, a])
         start = time.perf_counter()
-        if self._exact is not None:
+        if self._exact_path:
             status, iters = self._step_exact(s, a, s2, outcome)
         elif self.n_states <= DENSE_MAX:
             status, iters = ram_rmax_step(
@@ -740,47 +715,25 @@ class RAMRmax(AgentBase):
         if self.all_known_step_ < 0 and self.known_pairs_ == self.pairs_:
             self.all_known_step_ = self.steps_
 
-    @property
-    def _replanner(self) -> ExactReplanner:
-        """The exact replanner of the path above EXACT_SMALL_MAX states (only used there)."""
-        if self._exact is None:
-            raise StateError(f"{type(self).__name__} plans on the small-n path: it has no "
-                             f"exact replanner")
-        return self._exact
-
     def _step_exact(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
-        """The step above EXACT_SMALL_MAX states (ramrl.planning.incremental)."""
-        ex = self._replanner
-        new_slot, self._new_slot = self._new_slot, False
-        cert, lu = ex.kernel_args()
+        """The step above EXACT_SMALL_MAX states: counting compiled, then exact_replan."""
         code = ram_rmax_step_exact(
-            s, a, s2, outcome, self._kappa, self._eta, self._eta_safe, self.counts_, self.z_,
-            self.t_hat_, self.known_, _AMBIGUITY[self.ambiguity], self.freeze_at_M,
-            float(self._M), self._replan_code, self.z_last_, ex.valid, new_slot, cert, lu,
-            self.policy_, self.reward_, self._term, self.term_value_, self._r_max,
-            self._gamma, TIE_TOL, self.Q_, self.V_, ex.H)
-        return self._exact_code(code)
-
-    def _exact_code(self, code: int) -> tuple[int, int]:
-        if code < 0:
-            return code, 0
-        if code in (1, 4):
-            self._replanner.warm += 1
-            if code == 4:
-                self._replanner.refactorize(self.policy_, self.t_hat_, self.known_)
-            return 1, 1
-        if code == 2:
-            self._replanner.certified += 1
-            self.plan_certified_ += 1
-            return 0, 0
-        if code == 3:
+            s, a, s2, outcome, self._kappa, self._eta, self.counts_, self.z_, self.t_hat_,
+            self.known_, _AMBIGUITY[self.ambiguity], self.freeze_at_M, float(self._M),
+            self._replan_code, self.z_last_)
+        if code == 1:
             return self._full_solve()
-        return 0, 0
+        return code, 0
 
     def _full_solve(self) -> tuple[int, int]:
-        ok, iters = self._replanner.full_solve(self.policy_, self.t_hat_, self.known_, self.Q_,
-                                           self.V_, self.z_, self.z_last_, self._structure(),
-                                           int(self.max_iter))
+        """Lines 11-17 above EXACT_SMALL_MAX states (ramrl.planning.incremental)."""
+        arrays = (self._kappa, self._eta_safe, self.t_hat_, self.reward_, self._term,
+                  self.term_value_, self.known_, self._r_max)
+        ok, iters, fell_back = exact_replan(self.policy_, self.V_, self.Q_, arrays,
+                                            self._gamma, TIE_TOL, int(self.max_iter),
+                                            self._structure())
+        self._fallbacks += int(fell_back)
+        self.z_last_[:] = self.z_
         return (1 if ok else -4), iters
 
     def _structure(self) -> RAM:
@@ -793,7 +746,7 @@ class RAMRmax(AgentBase):
         scikit-learn style, so the method that forces a solve is ``replan_now``.)
         """
         start = time.perf_counter()
-        if self._exact is not None:
+        if self._exact_path:
             status, iters = self._full_solve()
         elif self.n_states <= DENSE_MAX:
             status, iters = _replan(self._kappa, self._eta_safe, self.t_hat_, self.known_,
@@ -892,8 +845,6 @@ class RAMRmax(AgentBase):
         self.all_known_step_ = int(scalars["all_known_step"])
         self.plan_calls_ = int(scalars["plan_calls"])
         self.plan_certified_ = int(scalars["plan_certified"])
-        if self._exact is not None:     # its caches belong to the run that was saved
-            self._exact.valid = False
         self.plan_iterations_ = int(scalars["plan_iterations"])
         self.plan_seconds_ = float(scalars["plan_seconds"])
 

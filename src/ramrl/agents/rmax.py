@@ -114,7 +114,6 @@ class Rmax(RAMRmax):
         self._eta[s, o] = s2
         self._eta_safe[s, o] = s2
         self._structure_dirty = True
-        self._new_slot = True       # a new outcome: the certificate's spans do not cover it
         return o
 
     def _grow(self) -> None:
@@ -127,8 +126,6 @@ class Rmax(RAMRmax):
         self._eta_safe = np.where(self._eta < 0, np.arange(n)[:, None], self._eta)
         self.counts_ = pad(self.counts_, 0.0)
         self.t_hat_ = pad(self.t_hat_, 0.0)
-        if self._exact is not None:         # its arrays have the old number of outcomes
-            self._new_exact()
 
     def _structure(self) -> RAM:
         if getattr(self, "_structure_dirty", False):
@@ -186,6 +183,4 @@ class Rmax(RAMRmax):
                                   self._eta)
         self.counts_, self.t_hat_ = arrays.pop("counts"), arrays.pop("t_hat")
         self._structure_dirty = True
-        if self._exact is not None:
-            self._new_exact()
         super()._set_state(arrays, scalars)

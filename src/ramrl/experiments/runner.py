@@ -309,15 +309,14 @@ def _episode_rmax(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
 @numba.njit(cache=True)
 def _episode_rmax_exact(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
                         e_entry_value, e_term, outcome_mode, agent_rng, kappa, eta, eta_safe,
-                        counts, z, t_hat, known, reward, term, term_value, r_max, M, gamma,
-                        ambiguity, freeze, tie_tol, Q, V, H, policy, live, stats, replan,
-                        z_last, valid, cert, lu, ret0):
+                        counts, z, t_hat, known, M, ambiguity, freeze, tie_tol, Q, live,
+                        stats, replan, z_last, ret0):
     """Steps of RAM-Rmax / Rmax above EXACT_SMALL_MAX states, until the episode ends or a
-    full solve is needed (status 3: the step was taken and counted; the caller solves in
-    Python and calls again from the returned state). stats: [warm solves, certified steps,
-    known live pairs, step of the last pair becoming known (-1), pairs].
-    Returns (return, steps, last state, status); the return continues from ``ret0`` (the
-    same sum, in the same order, as one uninterrupted loop)."""
+    solve is needed (status 1: the step was taken and counted; the caller solves in Python
+    by ramrl.planning.incremental.exact_replan and calls again from the returned state).
+    stats: as for :func:`_episode_rmax` (only the known live pairs, their step and the
+    pairs are used here). Returns (return, steps, last state, status); the return
+    continues from ``ret0`` (the same sum, in the same order, as one uninterrupted loop)."""
     ret = ret0
     steps = 0
     while steps < max_steps:
@@ -325,24 +324,16 @@ def _episode_rmax_exact(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_r
         was_known = known[kappa[s], a]
         s2, o, r = _env_step(s, a, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
                              e_entry_value)
-        new_slot = False
         if outcome_mode == 0:
             outcome = -1
         elif outcome_mode == 1:
             outcome = o
         else:
-            had = False
-            for q in range(eta.shape[1]):
-                if eta[s, q] == s2:
-                    had = True
             outcome = _rmax_slot(eta, eta_safe, s, s2)
-            new_slot = not had
             if outcome < 0:
                 return ret, steps, s, -5
-        code = ram_rmax_step_exact(s, a, s2, outcome, kappa, eta, eta_safe, counts, z, t_hat,
-                                   known, ambiguity, freeze, M, replan, z_last, valid,
-                                   new_slot, cert, lu, policy, reward, term, term_value, r_max,
-                                   gamma, tie_tol, Q, V, H)
+        code = ram_rmax_step_exact(s, a, s2, outcome, kappa, eta, counts, z, t_hat, known,
+                                   ambiguity, freeze, M, replan, z_last)
         ret += r
         steps += 1
         if code < 0:
@@ -351,12 +342,8 @@ def _episode_rmax_exact(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_r
             stats[2] += 1.0
             if stats[2] == stats[4]:
                 stats[3] = steps
-        if code == 1 or code == 4:
-            stats[0] += 1.0
-        elif code == 2:
-            stats[1] += 1.0
         s = s2
-        if code == 3 or code == 4:
+        if code == 1:
             return ret, steps, s, code
         if e_term[s2]:
             break
@@ -401,7 +388,7 @@ def _can_compile(env: gym.Env, agent: Any) -> bool:
     if compiled_model(base) is None or not isinstance(agent, RAMRmax | QLearning):
         return False
     if isinstance(agent, RAMRmax) and (agent.learn_reward or agent._detect or (
-            agent.n_states > DENSE_MAX and agent._exact is None)):
+            agent.n_states > DENSE_MAX and not agent._exact_path)):
         return False
     return True
 
@@ -522,7 +509,7 @@ def _compiled_episode(base: Any, agent: Any, s: int, cap: int) -> tuple[float, i
         mode = 1 if agent.outcome_source == "info" else 0
     stats = np.array([0.0, 0.0, agent.known_pairs_, -1.0, agent.pairs_])
     t0 = time.perf_counter()
-    if agent._exact is not None:
+    if agent._exact_path:
         return _compiled_episode_exact(base, agent, s, cap, mode, stats, t0)
     ret, steps, last, status = _episode_rmax(
         s, cap, rng, kappa, eta, cum_t, step_reward, entry_value, term, mode, agent.rng_,
@@ -551,32 +538,24 @@ def _compiled_episode_exact(base, agent, s, cap, mode, stats, t0):
         "tuple[np.ndarray, ...]", compiled_model(base))
     rng = base.np_random
     amb = {"split": 0, "count-all": 1, "raise": 2}[getattr(agent, "ambiguity", "split")]
-    ret, steps, status = 0.0, 0, 3
+    ret, steps, status = 0.0, 0, 1
     start = s
     all_known = -1
-    while status in (3, 4) and steps < cap:
+    while status == 1 and steps < cap:
         if mode == 2:
             while agent._eta.shape[1] < eta.shape[1]:
                 agent._grow()
-        ex = agent._exact
-        cert, lu = ex.kernel_args()
         r, k_steps, s, status = _episode_rmax_exact(
             s, cap - steps, rng, kappa, eta, cum_t, step_reward, entry_value, term, mode,
             agent.rng_, agent._kappa, agent._eta, agent._eta_safe, agent.counts_, agent.z_,
-            agent.t_hat_, agent.known_, agent.reward_, agent._term, agent.term_value_,
-            agent._r_max, float(agent._M), agent._gamma, amb, agent.freeze_at_M, TIE_TOL,
-            agent.Q_, agent.V_, ex.H, agent.policy_, agent._live_pairs, stats,
-            agent._replan_code, agent.z_last_, ex.valid, cert, lu, ret)
+            agent.t_hat_, agent.known_, float(agent._M), amb, agent.freeze_at_M, TIE_TOL,
+            agent.Q_, agent._live_pairs, stats, agent._replan_code, agent.z_last_, ret)
         ret = r
         if all_known < 0 and stats[3] >= 0:
             all_known = steps + int(stats[3])
         steps += int(k_steps)
         stats[3] = -1.0
-        if status == 4:
-            agent._exact.refactorize(agent.policy_, agent.t_hat_, agent.known_)
-            if term[s]:
-                break
-        elif status == 3:
+        if status == 1:
             if isinstance(agent, Rmax):
                 agent._structure_dirty = True
             code, iters = agent._full_solve()
@@ -589,12 +568,6 @@ def _compiled_episode_exact(base, agent, s, cap, mode, stats, t0):
                 break
     if isinstance(agent, Rmax):
         agent._structure_dirty = True
-    ex = agent._exact
-    ex.warm += int(stats[0])
-    ex.certified += int(stats[1])
-    agent.plan_calls_ += int(stats[0])
-    agent.plan_iterations_ += int(stats[0])
-    agent.plan_certified_ += int(stats[1])
     agent.steps_ += int(steps)
     agent.plan_seconds_ += time.perf_counter() - t0
     if agent.all_known_step_ < 0 and all_known >= 0:
