@@ -119,3 +119,117 @@ def test_reverse_bfs_reaches_what_scipy_reaches(n, density, seed):
     np.testing.assert_array_equal(seen, expect)
     assert sorted(order.tolist()) == np.flatnonzero(seen).tolist()
     assert set(order[:sources.sum()].tolist()) == set(np.flatnonzero(sources).tolist())
+
+
+def random_system(n: int, seed: int) -> tuple[sp.csr_matrix, np.ndarray]:
+    """A substochastic gamma P (every row leaks 5% or more, cycles and self-loops) and b."""
+    rng = np.random.default_rng(seed)
+    k = rng.integers(1, 4, n)
+    rows = np.repeat(np.arange(n), k)
+    cols = np.where(rng.random(rows.size) < 0.7, (rows + rng.integers(-3, 4, rows.size)) % n,
+                    rng.integers(0, n, rows.size))
+    P = sp.csr_matrix((rng.random(rows.size), (rows, cols)), shape=(n, n))
+    P = sp.csr_matrix(sp.diags(rng.uniform(0.5, 0.95, n) / np.asarray(P.sum(axis=1)).ravel())
+                      @ P)
+    return P, rng.normal(size=n)
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 300), seed=st.integers(0, 10_000), frac=st.floats(0.0, 0.3))
+def test_evaluation_of_changed_rows_equals_a_whole_one(n, seed, frac):
+    # V solves the old system; some rows change (weights, targets, b): re-solving only the
+    # states upstream of them gives the new system's solution everywhere.
+    P, b = random_system(n, seed)
+    V = spla.spsolve((sp.identity(n) - P).tocsc(), b) if n > 1 else b / (1 - P.toarray()[0])
+    P2, b2 = random_system(n, seed + 1)
+    rng = np.random.default_rng(seed)
+    changed = rng.random(n) < frac
+    P_new = sp.csr_matrix(sp.diags(~changed * 1.0) @ P + sp.diags(changed * 1.0) @ P2)
+    P_new.eliminate_zeros()
+    b_new = np.where(changed, b2, b)
+    expect = np.zeros(n)
+    iterative.evaluate_scc(P_new.indptr.astype(np.int64), P_new.indices.astype(np.int64),
+                           P_new.data, b_new, expect)
+    x = np.asarray(V, dtype=float).copy()
+    iterative.evaluate_scc(P_new.indptr.astype(np.int64), P_new.indices.astype(np.int64),
+                           P_new.data, b_new, x, changed=changed)
+    np.testing.assert_allclose(x, expect, rtol=1e-9, atol=1e-9)
+    if not changed.any():
+        np.testing.assert_array_equal(x, V)          # nothing re-solved
+
+
+@settings(max_examples=30, deadline=None)
+@given(n=st.integers(1, 50), l=st.integers(1, 6), seed=st.integers(0, 10_000))
+def test_eta_reverse_inverts_eta(n, l, seed):
+    eta = np.random.default_rng(seed).integers(0, n, (n, l)).astype(np.int64)
+    ptr, src, slot = iterative.eta_reverse(eta)
+    got = sorted((int(src[e]), int(slot[e]), j) for j in range(n)
+                 for e in range(ptr[j], ptr[j + 1]))
+    expect = sorted((s, o, int(eta[s, o])) for s in range(n) for o in range(l) if eta[s, o] != s)
+    assert got == expect
+
+
+def test_ram_backup_improve_is_a_backup_then_an_improvement():
+    from ramrl.planning import kernels
+
+    ram = world(12, 5)
+    arr = _ram_arrays(ram, None, None, None)
+    n, m = ram.n_states, ram.n_actions
+    eta = np.where(arr.eta < 0, np.arange(n)[:, None], arr.eta)
+    rng = np.random.default_rng(0)
+    V = rng.normal(size=n)
+    V[rng.random(n) < 0.2] = V[0]                  # ties
+    policy = rng.integers(0, m, n)
+    args = (V, arr.kappa, eta, arr.t, arr.reward, arr.term, arr.term_value, 1.0, arr.known,
+            arr.r_max)
+    Q1, p1 = np.empty((n, m)), policy.copy()
+    kernels.ram_backup(*args, Q1)
+    kernels.improve_policy(Q1, p1, arr.term, np.zeros(n, bool), ramrl.TIE_TOL)
+    some = np.flatnonzero(rng.random(n) < 0.5)
+    Q2, p2 = Q1.copy(), policy.copy()
+    Q2[some] = np.nan
+    moved = kernels.ram_backup_improve(some, *args, Q2, p2, np.zeros(n, bool), ramrl.TIE_TOL)
+    np.testing.assert_array_equal(Q2[some], Q1[some])
+    np.testing.assert_array_equal(p2[some], p1[some])
+    np.testing.assert_array_equal(np.delete(p2, some), np.delete(policy, some))
+    assert sorted(moved.tolist()) == sorted(s for s in some.tolist() if p1[s] != policy[s])
+
+
+@pytest.mark.parametrize("size,seed,kind,slip", [(12, 0, "rooms", 0.1), (20, 1, "rooms", 0.2),
+                                                 (15, 2, "maze", 0.1)])
+def test_local_iterations_and_changed_rows_give_the_whole_solve(size, seed, kind, slip):
+    # A solve of one model, then a change of one pair's t: policy iteration from the old
+    # solve with changed= and reverse= (later evaluations on the states upstream of each
+    # improvement) ends with the tie sets and values of a whole solve of the new model.
+    ram = GridWorldEnv(layout=generate_layout(kind, size, seed=seed, slip=slip)).ram
+    arr = _ram_arrays(ram, None, None, None)
+    n, m = ram.n_states, ram.n_actions
+    eta = np.where(arr.eta < 0, np.arange(n)[:, None], arr.eta)
+    reverse = iterative.eta_reverse(eta)
+    t = arr.t.copy()
+    arrays = (arr.kappa, eta, t, arr.reward, arr.term, arr.term_value, arr.known, arr.r_max)
+    policy, V, Q = np.zeros(n, np.int64), np.zeros(n), np.empty((n, m))
+    assert iterative.iterative_policy_iteration(policy, V, Q, arrays, 1.0, ramrl.TIE_TOL, 200,
+                                                reverse=reverse)[0]
+    live = ~ram.terminal_states
+    ref = ramrl.solve(ram)
+    np.testing.assert_array_equal(ramrl.ties(Q)[live], ramrl.ties(ref.Q)[live])
+    rng = np.random.default_rng(seed)
+    tried = 0
+    for _ in range(10):
+        c, a = int(rng.integers(ram.n_types)), int(rng.integers(m))
+        support = np.flatnonzero(t[c, a] > 0)
+        if not arr.known[c, a] or support.size < 2:
+            continue
+        w = rng.random(support.size) + 0.1
+        t[c, a, support] = w / w.sum()                 # same support, new weights
+        changed = (arr.kappa == c) & (policy == a) & ~arr.term
+        ok, _, _ = iterative.iterative_policy_iteration(policy, V, Q, arrays, 1.0,
+                                                        ramrl.TIE_TOL, 200, vi_sweeps=0,
+                                                        changed=changed, reverse=reverse)
+        ref = ramrl.solve(ram, t=t)
+        assert ok
+        tried += 1
+        np.testing.assert_array_equal(ramrl.ties(Q)[live], ramrl.ties(ref.Q)[live])
+        np.testing.assert_allclose(V[live], ref.V[live], atol=1e-10)
+    assert tried > 0

@@ -94,6 +94,7 @@ from ramrl.agents.base import (
 from ramrl.agents.type_model import TypeModel, as_type_model
 from ramrl.errors import StateError, ValidationError
 from ramrl.planning.incremental import exact_replan
+from ramrl.planning.iterative import eta_reverse
 from ramrl.planning.kernels import ram_backup, ram_solve_dense, ram_value_iteration
 from ramrl.planning.solvers import DENSE_MAX, TIE_TOL, policy_iteration
 from ramrl.ram import RAM
@@ -224,9 +225,10 @@ def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
 
 @numba.njit(cache=True)
 def ram_rmax_step_exact(s, a, s_next, outcome, kappa, eta, counts, z, t_hat, known,
-                        ambiguity, freeze, M, replan, z_last):
+                        ambiguity, freeze, M, replan, z_last, dirty):
     """observe() above ``EXACT_SMALL_MAX`` states, up to the solve: count the outcome (lines
-    8-10), re-estimate the pair, then ask the schedule.
+    8-10), re-estimate the pair and mark it in ``dirty`` (k, m) (its rows changed since
+    the last solve), then ask the schedule.
 
     Returns 1 a solve is needed (the caller runs :func:`ramrl.planning.incremental.
     exact_replan`), 0 nothing to do, or the negative codes of :func:`ram_rmax_step`.
@@ -241,6 +243,7 @@ def ram_rmax_step_exact(s, a, s_next, outcome, kappa, eta, counts, z, t_hat, kno
     if j == -2:
         return 0
     _refresh_pair(counts, z, t_hat, known, c, a, M)
+    dirty[c, a] = True
     if not was_known and not known[c, a]:
         return 0               # still unknown: Q(., a) = r_max for every state of type c
     if was_known and known[c, a] and (
@@ -382,6 +385,7 @@ class RAMRmax(AgentBase):
     _v1_scalar_defaults: ClassVar[dict[str, Any]] = {"plan_certified": 0}
     # kappa and eta are the given structure (Rmax, which learns eta, overrides this).
     _fixed_arrays: ClassVar[tuple[str, ...]] = ("_kappa", "_eta", "_eta_safe")
+    _eta_is_given: ClassVar[bool] = True
 
     def __init__(self, kappa, eta, reward, terminal, *, r_max: float, M: int = 5,
                  gamma: float = 1.0, seed: int | np.random.Generator | None = None,
@@ -493,6 +497,13 @@ class RAMRmax(AgentBase):
         self._exact_path = (n > EXACT_SMALL_MAX and self._planner_code == 0
                             and not self.learn_reward)
         self._fallbacks = 0             # exact_replan solves that needed ramrl.solve
+        # Pairs whose t or knownness changed since the last exact solve (all: none yet):
+        # that solve's values stay exact wherever no changed row can be reached.
+        self._dirty = np.ones((k, m), dtype=bool)
+        # eta inverted once (eta is given and fixed; Rmax, which learns it, has none): the
+        # solves' later evaluations then touch only the states upstream of a change.
+        self._eta_reverse = (eta_reverse(self._eta_safe)
+                             if self._exact_path and self._eta_is_given else None)
         self._setup_transfer(ram)
 
     def _setup_transfer(self, ram: RAM) -> None:
@@ -690,6 +701,7 @@ class RAMRmax(AgentBase):
             arr[c, a] = 0.0
         self.z_[c, a] = 0.0
         self.z_last_[c, a] = 0.0
+        self._dirty[c, a] = True
         self.llr_[c, a] = 0.0
         self.known_[c, a] = False
         self.relearned_ = np.vstack([self.relearned_,
@@ -720,7 +732,7 @@ class RAMRmax(AgentBase):
         code = ram_rmax_step_exact(
             s, a, s2, outcome, self._kappa, self._eta, self.counts_, self.z_, self.t_hat_,
             self.known_, _AMBIGUITY[self.ambiguity], self.freeze_at_M, float(self._M),
-            self._replan_code, self.z_last_)
+            self._replan_code, self.z_last_, self._dirty)
         if code == 1:
             return self._full_solve()
         return code, 0
@@ -729,10 +741,13 @@ class RAMRmax(AgentBase):
         """Lines 11-17 above EXACT_SMALL_MAX states (ramrl.planning.incremental)."""
         arrays = (self._kappa, self._eta_safe, self.t_hat_, self.reward_, self._term,
                   self.term_value_, self.known_, self._r_max)
+        changed = self._dirty[self._kappa, self.policy_] & ~self._term
         ok, iters, fell_back = exact_replan(self.policy_, self.V_, self.Q_, arrays,
                                             self._gamma, TIE_TOL, int(self.max_iter),
-                                            self._structure())
+                                            self._structure(), changed, self._eta_reverse)
         self._fallbacks += int(fell_back)
+        # After a fallback (ramrl.solve) the next solve evaluates from scratch.
+        self._dirty[:] = fell_back or not ok
         self.z_last_[:] = self.z_
         return (1 if ok else -4), iters
 
@@ -836,6 +851,7 @@ class RAMRmax(AgentBase):
                 "plan_seconds": self.plan_seconds_}
 
     def _set_state(self, arrays: dict[str, np.ndarray], scalars: dict[str, Any]) -> None:
+        self._dirty[:] = True           # the loaded model: the next solve evaluates whole
         for key, arr in arrays.items():
             if key == "relearned":
                 self.relearned_ = np.array(arr, dtype=np.int64)

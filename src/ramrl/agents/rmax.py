@@ -47,6 +47,7 @@ class Rmax(RAMRmax):
 
     # Its eta slots are learned in place (and grow): only kappa (the identity) is fixed.
     _fixed_arrays: ClassVar[tuple[str, ...]] = ("_kappa",)
+    _eta_is_given: ClassVar[bool] = False      # eta is learned: no fixed inverse
     # slots is a run parameter: only the initial capacity of the slot table, which grows;
     # replan only decides when the model is re-solved, not what the model is.
     _model_params: ClassVar[tuple[str, ...]] = (

@@ -310,7 +310,7 @@ def _episode_rmax(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
 def _episode_rmax_exact(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_reward,
                         e_entry_value, e_term, outcome_mode, agent_rng, kappa, eta, eta_safe,
                         counts, z, t_hat, known, M, ambiguity, freeze, tie_tol, Q, live,
-                        stats, replan, z_last, ret0):
+                        stats, replan, z_last, dirty, ret0):
     """Steps of RAM-Rmax / Rmax above EXACT_SMALL_MAX states, until the episode ends or a
     solve is needed (status 1: the step was taken and counted; the caller solves in Python
     by ramrl.planning.incremental.exact_replan and calls again from the returned state).
@@ -333,7 +333,7 @@ def _episode_rmax_exact(s, max_steps, env_rng, e_kappa, e_eta, e_cum_t, e_step_r
             if outcome < 0:
                 return ret, steps, s, -5
         code = ram_rmax_step_exact(s, a, s2, outcome, kappa, eta, counts, z, t_hat, known,
-                                   ambiguity, freeze, M, replan, z_last)
+                                   ambiguity, freeze, M, replan, z_last, dirty)
         ret += r
         steps += 1
         if code < 0:
@@ -549,7 +549,8 @@ def _compiled_episode_exact(base, agent, s, cap, mode, stats, t0):
             s, cap - steps, rng, kappa, eta, cum_t, step_reward, entry_value, term, mode,
             agent.rng_, agent._kappa, agent._eta, agent._eta_safe, agent.counts_, agent.z_,
             agent.t_hat_, agent.known_, float(agent._M), amb, agent.freeze_at_M, TIE_TOL,
-            agent.Q_, agent._live_pairs, stats, agent._replan_code, agent.z_last_, ret)
+            agent.Q_, agent._live_pairs, stats, agent._replan_code, agent.z_last_,
+            agent._dirty, ret)
         ret = r
         if all_known < 0 and stats[3] >= 0:
             all_known = steps + int(stats[3])

@@ -15,7 +15,11 @@ graph and repaired (``make_proper``); a model with trapped states (V = -inf), or
 iteration that does not converge, falls back to :func:`ramrl.solve` (value iteration net,
 trapped states). Between two count changes the model moves only in the rows t(c, a, .) of
 one pair, by at most 2 / z in L1, so the last policy is optimal or a few improvements away:
-most solves take two or three evaluations.
+most solves take two or three evaluations. And each evaluation re-solves only the
+components upstream of what changed (``changed``): the states whose action's pair was
+counted since the last solve, then those whose action the improvement changed (on the
+robot at 57,600 states a median of 13 states, upstream 0.8% of the world); the values of
+the others, which reach no changed row, are already exact.
 
 Memory is O(n (m + l)): the policy's CSR (one entry per outcome with t > 0), its component
 arrays and the small dense blocks; nothing n x n or n x m x n, and no factorization of the
@@ -47,7 +51,8 @@ __all__ = ["exact_replan"]
 
 
 def exact_replan(policy: np.ndarray, V: np.ndarray, Q: np.ndarray, arrays: tuple,
-                 gamma: float, tie_tol: float, max_iter: int, structure: Any
+                 gamma: float, tie_tol: float, max_iter: int, structure: Any,
+                 changed: np.ndarray | None = None, reverse: tuple | None = None
                  ) -> tuple[bool, int, bool]:
     """Solve the empirical model exactly, in place, warm-started from ``policy`` and ``V``
     (module docstring; Algorithm 1, lines 11-17).
@@ -60,12 +65,19 @@ def exact_replan(policy: np.ndarray, V: np.ndarray, Q: np.ndarray, arrays: tuple
         gamma, tie_tol, max_iter: discount, tie tolerance, most policy evaluations.
         structure: the agent's RAM (its kappa and eta), for the fallback
             :func:`ramrl.solve`.
+        changed: (n,) bool, optional: the states whose row of ``policy``'s system changed
+            since ``V`` was its exact value (the states whose policy action's pair was
+            counted since the last solve); only states that can reach one are evaluated
+            again. None: ``V`` is only a warm start.
+        reverse: :func:`ramrl.planning.iterative.eta_reverse` of the (fixed) eta_safe, if
+            the caller keeps one: the evaluations after the first then cost O(the states
+            upstream of the improvement) instead of O(n l).
 
     Returns:
         (converged, evaluations, fell_back).
     """
     ok, iters, _ = iterative_policy_iteration(policy, V, Q, arrays, gamma, tie_tol, max_iter,
-                                              vi_sweeps=0)
+                                              vi_sweeps=0, changed=changed, reverse=reverse)
     if ok:
         return True, iters, False
     _, _, t, _, _, _, known, r_max = arrays

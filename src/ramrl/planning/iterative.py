@@ -33,10 +33,11 @@ from ramrl.planning.kernels import (
     improve_policy,
     outcome_support,
     ram_backup,
+    ram_backup_improve,
     repair_proper,
 )
 
-__all__ = ["DENSE_BLOCK", "ITERATIVE_MIN", "evaluate_scc", "exit_order",
+__all__ = ["DENSE_BLOCK", "ITERATIVE_MIN", "eta_reverse", "evaluate_scc", "exit_order",
            "iterative_policy_iteration", "policy_system", "reverse_bfs", "tarjan_scc",
            "tie_policy_value", "union_graph", "value_order"]
 
@@ -53,6 +54,10 @@ VI_SWEEPS = 2_000
 VI_TOL = 1e-7
 #: Sweeps between two looks at the greedy policy.
 VI_CHUNK = 25
+#: A first evaluation re-solves only the states upstream of the changed rows unless more
+#: than n / CHANGED_FULL rows changed: then the upstream set is nearly everything (the
+#: robot: a count change moves ~40% of the rows) and finding it costs a pass over the graph.
+CHANGED_FULL = 16
 
 
 @numba.njit(cache=True)
@@ -253,19 +258,23 @@ DENSE_BLOCK = 1000
 
 
 @numba.njit(cache=True)
-def scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, start, pos, dense_block):
+def scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, start, pos, dense_block,
+              keep):
     """Solve V = b + (gamma P) V component by component (in the order of
     :func:`tarjan_scc`) from component ``start``; ``pos`` is scratch (n,) int64 filled
-    with -1. Stops at the first component larger than ``dense_block`` and returns its
-    number (the caller solves it and calls again from the next), the number of components
-    when done, or -1 - q when component q is a closed class (no edge leaves it and no row
-    leaks: the policy may never terminate, its value is undefined at gamma = 1). Exact up
-    to rounding: each component is a direct solve given the final values of the components
-    it leads to."""
+    with -1. Components whose states are not ``keep`` are left as they are (their V must
+    already be the solution there: see :func:`evaluate_scc`). Stops at the first component
+    larger than ``dense_block`` and returns its number (the caller solves it and calls
+    again from the next), the number of components when done, or -1 - q when component q
+    is a closed class (no edge leaves it and no row leaks: the policy may never terminate,
+    its value is undefined at gamma = 1). Exact up to rounding: each component is a direct
+    solve given the final values of the components it leads to."""
     nc = comp_ptr.shape[0] - 1
     for q in range(start, nc):
         lo = comp_ptr[q]
         size = comp_ptr[q + 1] - lo
+        if not keep[comp_states[lo]]:
+            continue                            # a component keeps or loses keep whole
         if size == 1:
             s = comp_states[lo]
             acc = b[s]
@@ -381,22 +390,36 @@ def _block(indptr, indices, data, b, comp_ptr, comp_states, V, q, pos):
 
 
 def evaluate_scc(indptr: np.ndarray, indices: np.ndarray, data: np.ndarray, b: np.ndarray,
-                 V: np.ndarray, dense_block: int = DENSE_BLOCK) -> bool:
+                 V: np.ndarray, dense_block: int = DENSE_BLOCK,
+                 changed: np.ndarray | None = None) -> bool:
     """V <- the solution of V = b + (gamma P) V for a CSR gamma P: components in topological
     order, small ones compiled (profile elimination), larger ones by a sparse LU of their
     block (SuperLU, one call each).
+
+    ``changed`` (n,) bool, optional: V already solves the system except in the rows of
+    ``changed`` states (it was solved before those rows changed). Then only the states
+    that can reach a changed row are solved again, given the values of the others, which
+    are already final (nothing they lead to changed): the same solution, for the cost of
+    the components upstream of the change.
 
     Returns False (V partly written) when P has a closed class: a set of states the chain
     never leaves with no discounting, i.e. an improper policy at gamma = 1."""
     import scipy.sparse.linalg as spla
 
     n = V.shape[0]
+    if changed is None:
+        keep = np.ones(n, np.bool_)
+    else:
+        _, keep = reverse_bfs(indptr, indices, changed)
+        if not keep.any():
+            return True
     comp_ptr, comp_states = tarjan_scc(indptr, indices)
     pos = np.full(n, -1, np.int64)
     nc = comp_ptr.shape[0] - 1
     q = 0
     while q < nc:
-        q = scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, q, pos, dense_block)
+        q = scc_solve(indptr, indices, data, b, comp_ptr, comp_states, V, q, pos, dense_block,
+                      keep)
         if q < 0:
             return False
         if q == nc:
@@ -458,9 +481,166 @@ def _vi_sweeps(V, order, kappa, eta, r_eff, gt, term, term_value, tol, max_sweep
     return it
 
 
+@numba.njit(cache=True)
+def eta_reverse(eta):
+    """The inverse of a next-state table: for each state j, the (s, o) with
+    eta[s, o] = j and s != j, as a CSR (ptr (n + 1,) int64; src, slot int32). Fixed for a RAM whose
+    eta is given: RAM-Rmax builds it once, and policy iteration uses it to find the states
+    upstream of a change without building the policy's graph (:func:`upstream_system`)."""
+    n, l = eta.shape
+    ptr = np.zeros(n + 1, np.int64)
+    for s in range(n):
+        for o in range(l):
+            j = eta[s, o]
+            if j != s:
+                ptr[j + 1] += 1
+    for j in range(n):
+        ptr[j + 1] += ptr[j]
+    src = np.empty(ptr[n], np.int32)          # int32: half the memory (n < 2^31)
+    slot = np.empty(ptr[n], np.int32)
+    fill = ptr[:n].copy()
+    for s in range(n):
+        for o in range(l):
+            j = eta[s, o]
+            if j != s:
+                src[fill[j]] = s
+                slot[fill[j]] = o
+                fill[j] += 1
+    return ptr, src, slot
+
+
+@numba.njit(cache=True)
+def upstream_system(sources, policy, kappa, eta, t, reward, term, term_value, gamma, known,
+                    r_max, V, rptr, rsrc, rslot):
+    """The states that can reach a ``sources`` state under ``policy`` (the sources
+    included), found backwards through :func:`eta_reverse`, and their rows of the policy's
+    system, as :func:`policy_system` builds them, with the flows to every other state
+    folded into b at its value in V (final there: such a state reaches no source).
+
+    Returns (states (u,), indptr, indices, data, b) in local indices 0..u-1. O(the upstream
+    states' in-degree in eta), nothing of size n but two scratch arrays."""
+    n = kappa.shape[0]
+    support, count = outcome_support(t)
+    pos = np.full(n, -1, np.int64)
+    queue = np.empty(n, np.int64)
+    tail = 0
+    for q in range(sources.shape[0]):
+        s = sources[q]
+        if pos[s] < 0:
+            pos[s] = tail
+            queue[tail] = s
+            tail += 1
+    head = 0
+    while head < tail:
+        j = queue[head]
+        head += 1
+        for e in range(rptr[j], rptr[j + 1]):
+            s = rsrc[e]
+            if pos[s] >= 0 or term[s]:
+                continue
+            c = kappa[s]
+            a = policy[s]
+            if known[c, a] and t[c, a, rslot[e]] > 0.0:
+                pos[s] = tail
+                queue[tail] = s
+                tail += 1
+    states = queue[:tail].copy()
+    indptr = np.zeros(tail + 1, np.int64)
+    for i in range(tail):
+        s = states[i]
+        c = kappa[s]
+        a = policy[s]
+        cnt = 0
+        if not term[s] and known[c, a]:
+            for jj in range(count[c, a]):
+                if pos[eta[s, support[c, a, jj]]] >= 0:
+                    cnt += 1
+        indptr[i + 1] = indptr[i] + cnt
+    indices = np.empty(indptr[tail], np.int64)
+    data = np.empty(indptr[tail])
+    b = np.empty(tail)
+    for i in range(tail):
+        s = states[i]
+        c = kappa[s]
+        a = policy[s]
+        if term[s]:
+            b[i] = term_value[s]
+        elif not known[c, a]:
+            b[i] = r_max
+        else:
+            acc = reward[c, a]
+            k = indptr[i]
+            for jj in range(count[c, a]):
+                o = support[c, a, jj]
+                j = eta[s, o]
+                if pos[j] >= 0:
+                    indices[k] = pos[j]
+                    data[k] = gamma * t[c, a, o]
+                    k += 1
+                else:
+                    acc += gamma * t[c, a, o] * V[j]
+            b[i] = acc
+    return states, indptr, indices, data, b
+
+
+@numba.njit(cache=True)
+def _with_predecessors(states, rptr, rsrc, n):
+    """``states`` and every state with an outcome slot into one of them, each once: the
+    rows whose backup can change when the values of ``states`` do."""
+    mark = np.zeros(n, np.bool_)
+    out = np.empty(n, np.int64)
+    k = 0
+    for q in range(states.shape[0]):
+        j = states[q]
+        if not mark[j]:
+            mark[j] = True
+            out[k] = j
+            k += 1
+        for e in range(rptr[j], rptr[j + 1]):
+            s = rsrc[e]
+            if not mark[s]:
+                mark[s] = True
+                out[k] = s
+                k += 1
+    return out[:k].copy()
+
+
+def _local_iterations(policy: np.ndarray, x: np.ndarray, Q: np.ndarray, arrays: tuple,
+                      gamma: float, tie_tol: float, moved: np.ndarray, budget: int,
+                      reverse: tuple) -> tuple[int, np.ndarray | None]:
+    """Policy iteration's later steps, each on the states the last improvement can have
+    changed: evaluate the states upstream of ``moved`` (the states whose action changed;
+    x is exact for the old policy everywhere), back up those and their predecessors, and
+    improve there (Q and the policy elsewhere are unchanged, and were already stable).
+
+    Returns (evaluations done, None) when the policy is stable, or (evaluations, moved)
+    when an evaluation found a closed class or the budget ran out (x is then the last
+    exact evaluation and ``moved`` the states whose action changed since): the caller
+    evaluates whole, and repairs."""
+    kappa, eta, t, reward, term, term_value, known, r_max = arrays
+    rptr, rsrc, rslot = reverse
+    n = kappa.shape[0]
+    for it in range(1, budget + 1):
+        states, indptr, indices, data, b = upstream_system(
+            moved, policy, kappa, eta, t, reward, term, term_value, gamma, known, r_max, x,
+            rptr, rsrc, rslot)
+        y = np.empty(states.shape[0])
+        if not evaluate_scc(indptr, indices, data, b, y):
+            return it - 1, moved
+        x[states] = y
+        near = _with_predecessors(states, rptr, rsrc, n)
+        moved = ram_backup_improve(near, x, kappa, eta, t, reward, term, term_value, gamma,
+                                   known, r_max, Q, policy, np.zeros(n, np.bool_), tie_tol)
+        if moved.shape[0] == 0:
+            return it, None
+    return budget, moved
+
+
 def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray, arrays: tuple,
                                gamma: float, tie_tol: float, max_iter: int,
-                               vi_sweeps: int = VI_SWEEPS, vi_tol: float = VI_TOL
+                               vi_sweeps: int = VI_SWEEPS, vi_tol: float = VI_TOL,
+                               changed: np.ndarray | None = None,
+                               reverse: tuple | None = None
                                ) -> tuple[bool, int, np.ndarray]:
     """Policy iteration in place (policy, V, Q) with component-wise exact evaluations
     (module docstring).
@@ -470,9 +650,21 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
     values make the first policy the greedy one of value-iteration sweeps from them (until
     a sweep changes no value by more than ``vi_tol`` times the largest, at most
     ``vi_sweeps``) (keeping ``policy``'s actions within the tie tolerance); non-finite or all
-    zero values mean a cold start from the best exits. Returns (converged, evaluations,
-    trapped); not converged means trapped states (V = -inf) at gamma = 1 or ``max_iter``
-    evaluations: the caller falls back.
+    zero values mean a cold start from the best exits.
+
+    ``changed`` (n,) bool, optional (with ``vi_sweeps=0``): ``V`` is the exact value of
+    ``policy`` for a model that differs from this one only in the rows of the ``changed``
+    states (e.g. the replanner's last solve, and the states whose action's pair was counted
+    since). Then each evaluation re-solves only the states upstream of rows that changed
+    (:func:`evaluate_scc`): after the first, the states whose action the improvement
+    changed; the result is the same.
+
+    ``reverse``, optional: :func:`eta_reverse` of ``eta_safe``. With it the evaluations
+    after the first work on the states the last improvement can have affected only
+    (:func:`_local_iterations`): O(the states upstream of the change) instead of O(n l).
+
+    Returns (converged, evaluations, trapped); not converged means trapped states
+    (V = -inf) at gamma = 1 or ``max_iter`` evaluations: the caller falls back.
     """
     kappa, eta, t, reward, term, term_value, known, r_max = arrays
     n = kappa.shape[0]
@@ -481,6 +673,8 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
     cold = not np.isfinite(x).all() or not x.any()
     if cold:
         x[:] = np.where(term, term_value, 0.0)
+    if cold or vi_sweeps > 0:
+        changed = None                  # x is not an evaluation of policy: evaluate whole
     if vi_sweeps > 0:
         # The sweep order (only the sweeps need one; warm solves of the replanner skip
         # them): from the best exits outward on a cold start, else by value.
@@ -506,24 +700,42 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
             improve_policy(Q, policy, term, trapped, tie_tol)
             if swept < chunk or np.count_nonzero(before != policy) <= n // 1000:
                 break
-    for it in range(1, max_iter + 1):
+    if changed is not None and np.count_nonzero(changed) * CHANGED_FULL > n:
+        changed = None                  # so many rows changed: nearly all lie upstream
+    every = np.arange(n)
+    it = 0
+    while it < max_iter:
+        it += 1
         # Evaluate; a closed class (an improper policy at gamma = 1: the first policy, or an
         # improvement on a model with a non-negative known reward) is repaired (ramrl's
         # make_proper) and the policy evaluated again; trapped states mean a fallback.
         for attempt in range(2):
             indptr, indices, data, b = policy_system(policy, kappa, eta, t, reward, term,
                                                      term_value, gamma, known, r_max, trapped)
-            if evaluate_scc(indptr, indices, data, b, x):
+            if evaluate_scc(indptr, indices, data, b, x, changed=changed):
                 break
             if gamma != 1.0 or attempt == 1:
                 return False, it, trapped
+            changed = None
             trapped = repair_proper(policy, kappa, eta, t, term, known)
             if trapped.any():
                 return False, it, trapped
-        ram_backup(x, kappa, eta, t, reward, term, term_value, gamma, known, r_max, Q)
-        if not improve_policy(Q, policy, term, trapped, tie_tol):
+        moved = ram_backup_improve(every, x, kappa, eta, t, reward, term, term_value, gamma,
+                                   known, r_max, Q, policy, trapped, tie_tol)
+        if moved.shape[0] == 0:
             V[:] = x
             return True, it, trapped
+        changed = np.zeros(n, bool)     # x is exact for the old policy everywhere else
+        changed[moved] = True
+        if reverse is not None and not trapped.any():
+            done, moved = _local_iterations(policy, x, Q, arrays, gamma, tie_tol, moved,
+                                            max_iter - it, reverse)
+            if moved is None:
+                V[:] = x
+                return True, it + done, trapped
+            it += done
+            changed = np.zeros(n, bool)
+            changed[moved] = True
     return False, max_iter, trapped
 
 

@@ -28,6 +28,7 @@ __all__ = [
     "make_proper",
     "outcome_support",
     "ram_backup",
+    "ram_backup_improve",
     "ram_evaluate_dense",
     "ram_folded_value_iteration",
     "ram_policy_iteration_dense",
@@ -231,6 +232,38 @@ def ram_backup(V, kappa, eta, t, reward, term, term_value, gamma, known, r_max, 
         else:
             _ram_q_row(s, V, kappa, eta, t, reward, gamma, known, r_max, support, count,
                        Q[s])
+
+
+@numba.njit(cache=True)
+def ram_backup_improve(states, V, kappa, eta, t, reward, term, term_value, gamma, known,
+                       r_max, Q, policy, trapped, tie_tol):
+    """:func:`ram_backup` then :func:`improve_policy` on the rows of ``states`` (the others
+    are left as they are), in one pass. Returns the states whose action changed."""
+    support, count = outcome_support(t)
+    m = Q.shape[1]
+    moved = np.empty(states.shape[0], np.int64)
+    k = 0
+    for q in range(states.shape[0]):
+        s = states[q]
+        if term[s]:
+            Q[s, :] = term_value[s]
+            continue
+        row = Q[s]
+        _ram_q_row(s, V, kappa, eta, t, reward, gamma, known, r_max, support, count, row)
+        if trapped[s]:
+            continue
+        best = row[0]
+        arg = 0
+        for a in range(1, m):
+            if row[a] > best:
+                best = row[a]
+                arg = a
+        if row[policy[s]] >= best - tie_tol * max(1.0, abs(best)):
+            continue
+        policy[s] = arg
+        moved[k] = s
+        k += 1
+    return moved[:k].copy()
 
 
 @numba.njit(cache=True)
