@@ -42,10 +42,11 @@ def one_solve(N: int, force: bool) -> dict:
     import ramrl.envs  # noqa: F401
     from ramrl.studies.grid_scaling import WORLD
 
-    if force:
+    if force:                   # the code before planning.solvers used it above DENSE_MAX
         from ramrl.planning import solvers
 
-        solvers.ITERATIVE_MIN = 0
+        if hasattr(solvers, "ITERATIVE_MIN"):
+            solvers.ITERATIVE_MIN = 0
     ramrl.solve(gym.make("ramrl/GeneratedGrid-v0", size=40, seed=0, **WORLD).unwrapped.ram)
     ram = gym.make("ramrl/GeneratedGrid-v0", size=N, seed=0, **WORLD).unwrapped.ram
     t0 = time.perf_counter()

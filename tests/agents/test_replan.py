@@ -225,9 +225,12 @@ def test_sparse_policy_value_equals_the_dense_one(monkeypatch):
     agent = RAMRmax.from_ram(ram, r_max=1.0, M=2, seed=0)
     run_episodes(env, agent, 5, env_seed=0)
     start = int(env.unwrapped.start_state)
-    dense = runner.policy_value(ram, agent.Q_, start)
-    monkeypatch.setattr(runner, "DENSE_MAX", 0)
-    assert runner.policy_value(ram, agent.Q_, start) == pytest.approx(dense, abs=1e-12)
+    qs = [agent.Q_, ramrl.solve(ram).Q, np.zeros_like(agent.Q_)]     # all tied: a random walk
+    dense = [runner.policy_value(ram, Q, start) for Q in qs]
+    monkeypatch.setattr(runner, "DENSE_MAX", 0)      # component-wise solves, no factorization
+    sparse = [runner.policy_value(ram, Q, start) for Q in qs]
+    assert not np.isnan(dense[1:]).any()
+    np.testing.assert_allclose(sparse, dense, atol=1e-12)      # NaN where the dense says NaN
     best = ramrl.solve(ram)
     assert runner.policy_value(ram, best.Q, start) == pytest.approx(best.V[start], abs=1e-10)
     rows = run_episodes(env, agent, 4, env_seed=None, eval_every=3)
@@ -287,24 +290,6 @@ def test_exact_path_ties_after_replan_now_with_each_schedule(exact_path, rows, c
         live = ~env.unwrapped.ram.terminal_states
         np.testing.assert_array_equal(ramrl.ties(agent.Q_)[live],
                                       scratch_ties(agent, env.unwrapped.ram)[live])
-
-
-def test_iterative_policy_value_equals_the_lu_one(monkeypatch):
-    from ramrl.experiments import runner
-    from ramrl.planning import iterative
-
-    env = env_of(random_layout(5, 6, 11, 0.1))
-    ram = env.unwrapped.ram
-    agent = RAMRmax.from_ram(ram, r_max=1.0, M=2, seed=0)
-    run_episodes(env, agent, 5, env_seed=0)
-    start = int(env.unwrapped.start_state)
-    monkeypatch.setattr(runner, "DENSE_MAX", 0)
-    qs = [agent.Q_, ramrl.solve(ram).Q, np.zeros_like(agent.Q_)]     # all tied: a random walk
-    lu = [runner.policy_value(ram, Q, start) for Q in qs]
-    monkeypatch.setattr(iterative, "ITERATIVE_MIN", 0)
-    swept = [runner.policy_value(ram, Q, start) for Q in qs]
-    assert not np.isnan(lu[1:]).any()
-    np.testing.assert_allclose(swept, lu, atol=1e-12)           # NaN where the LU says NaN
 
 
 def test_snapshots_skip_only_the_arrays_that_cannot_change():

@@ -97,7 +97,7 @@ def test_solve_uses_it_above_the_threshold_and_agrees(monkeypatch):
 
     ram = world(25, 4)
     ref = ramrl.solve(ram)
-    monkeypatch.setattr(solvers, "ITERATIVE_MIN", 0)
+    monkeypatch.setattr(solvers, "DENSE_MAX", 0)
     plan = ramrl.solve(ram)
     assert plan.method == "policy-iteration/iterative" and ref.method != plan.method
     live = ~ram.terminal_states
@@ -233,3 +233,25 @@ def test_local_iterations_and_changed_rows_give_the_whole_solve(size, seed, kind
         np.testing.assert_array_equal(ramrl.ties(Q)[live], ramrl.ties(ref.Q)[live])
         np.testing.assert_allclose(V[live], ref.V[live], atol=1e-10)
     assert tried > 0
+
+
+@pytest.mark.parametrize("seed,kind,slip", [(0, "rooms", 0.1), (1, "maze", 0.0),
+                                            (2, "rooms", 0.2), (3, "maze", 0.1)])
+def test_evaluate_policy_componentwise_equals_the_lu(monkeypatch, seed, kind, slip):
+    # Above DENSE_MAX evaluate_policy solves component by component: the same values,
+    # expected steps, end probabilities and proper set as one sparse LU (random policies:
+    # improper from some states, long horizons).
+    from ramrl.planning import evaluation
+
+    ram = GridWorldEnv(layout=generate_layout(kind, 14, seed=seed, slip=slip)).ram
+    rng = np.random.default_rng(seed)
+    for policy in (rng.integers(0, ram.n_actions, ram.n_states), ramrl.solve(ram).policy):
+        lu = ramrl.evaluate_policy(ram, policy, on_improper="flag")
+        monkeypatch.setattr(evaluation, "DENSE_MAX", 0)
+        scc = ramrl.evaluate_policy(ram, policy, on_improper="flag")
+        monkeypatch.undo()
+        np.testing.assert_array_equal(scc.proper, lu.proper)
+        np.testing.assert_allclose(scc.value, lu.value, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(scc.steps, lu.steps, rtol=1e-9)
+        np.testing.assert_allclose(scc.terminal_probability, lu.terminal_probability,
+                                   rtol=1e-9, atol=1e-12)

@@ -355,17 +355,23 @@ def test_policy_iteration_gamma_one_needs_negative_rewards():
 # -- solver variants, ties, validation ------------------------------------------------------
 
 
-def test_parallel_jacobi_and_sparse_policy_iteration(monkeypatch, make_ram):
+def test_parallel_jacobi_and_large_n_policy_iteration(monkeypatch, make_ram):
     ram = make_ram(11, n_max=40, goal_outcome=True, negative=True)
     exact = ramrl.policy_iteration(ram, gamma=1.0)
+    trapped = ramrl.policy_iteration(loop_ram(), gamma=1.0)
     monkeypatch.setattr(solvers, "PARALLEL_MIN", 1)
     monkeypatch.setattr(solvers, "DENSE_MAX", 1)
     par = ramrl.value_iteration(ram, gamma=0.9, tol=1e-13, method="jacobi")
     ser = ramrl.value_iteration(ram, gamma=0.9, tol=1e-13, method="gauss-seidel")
     np.testing.assert_allclose(par.V, ser.V, atol=1e-9)
-    sparse = ramrl.policy_iteration(ram, gamma=1.0)
+    large = ramrl.policy_iteration(ram, gamma=1.0)       # component-wise evaluations
+    assert large.method == "policy-iteration/iterative"
+    np.testing.assert_allclose(large.V, exact.V, atol=1e-9)
+    # Trapped states: the component-wise path hands over to the sparse LU path.
+    sparse = ramrl.policy_iteration(loop_ram(), gamma=1.0)
     assert sparse.method == "policy-iteration/sparse"
-    np.testing.assert_allclose(sparse.V, exact.V, atol=1e-9)
+    np.testing.assert_array_equal(sparse.trapped, trapped.trapped)
+    np.testing.assert_array_equal(sparse.V, trapped.V)
 
 
 def test_ties_break_to_lowest_index():

@@ -166,55 +166,13 @@ def policy_value(ram: RAM, Q: np.ndarray, start: int, gamma: float = 1.0) -> flo
     tied = ties(Q)
     W = tied / tied.sum(axis=1, keepdims=True)
     arr = _ram_arrays(ram, None, None, None)
-    if ram.n_states > iterative.ITERATIVE_MIN:
+    if ram.n_states > DENSE_MAX:       # component-wise solves (no LU and its fill)
         eta_safe = np.where(arr.eta < 0, np.arange(ram.n_states)[:, None], arr.eta)
         v = iterative.tie_policy_value(W, int(start), (arr.kappa, eta_safe, arr.t, arr.reward,
                                                        arr.term, arr.term_value), float(gamma))
         return _checked_value(v, arr, float(gamma))
-    if ram.n_states > DENSE_MAX:
-        return _policy_value_sparse(W, int(start), arr, float(gamma))
     return float(_policy_value_dense(W, int(start), arr.kappa, arr.eta, arr.t, arr.reward,
                                      arr.term, arr.term_value, float(gamma)))
-
-
-def _policy_value_sparse(W, start, arr, gamma):
-    """:func:`_policy_value_dense` by a sparse LU (n > DENSE_MAX): the same system, rows of
-    states that may never terminate zeroed (NaN if the start is one of them). Exact up to
-    the LU's rounding (relative error ~1e-16 times the expected horizon)."""
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
-    from ramrl.planning.evaluation import _reach_backward
-
-    n, l = arr.eta.shape
-    live = ~arr.term
-    rows, cols, vals = [], [], []
-    b = np.where(arr.term, arr.term_value, 0.0)
-    for a in range(W.shape[1]):
-        w = W[:, a] * live
-        b = b + w * arr.reward[arr.kappa, a]
-        for o in range(l):
-            p = w * arr.t[arr.kappa, a, o]
-            keep = p > 0
-            rows.append(np.flatnonzero(keep))
-            cols.append(arr.eta[keep, o])
-            vals.append(p[keep])
-    P = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                      shape=(n, n))
-    if gamma == 1.0:
-        can_end = _reach_backward(P, arr.term)
-        bad = _reach_backward(P, ~can_end)
-        if bad[start]:
-            return float("nan")
-        keep_rows = sp.diags((~bad).astype(np.float64))
-        P = keep_rows @ P
-        b = np.where(bad, 0.0, b)
-    A = (sp.identity(n, format="csc") - gamma * P).tocsc()
-    try:
-        V = spla.splu(A).solve(b)
-    except RuntimeError:            # singular to working precision
-        return float("nan")
-    return _checked_value(float(V[start]), arr, gamma)
 
 
 def _checked_value(v: float, arr, gamma: float) -> float:

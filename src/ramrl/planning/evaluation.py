@@ -24,7 +24,8 @@ from ramrl.planning._inputs import (
     _ram_policy_matrix,
     _solve_linear,
 )
-from ramrl.planning.iterative import reverse_bfs
+from ramrl.planning.iterative import evaluate_scc, reverse_bfs
+from ramrl.planning.solvers import DENSE_MAX
 from ramrl.ram import RAM
 
 __all__ = ["PolicyEvaluation", "evaluate_policy", "expected_horizon_tolerance"]
@@ -60,10 +61,33 @@ def _reach_backward(adj: sp.csr_matrix, sources: np.ndarray) -> np.ndarray:
     return reached
 
 
+def _solve_free(P_ff: sp.csr_matrix, rhs: np.ndarray) -> np.ndarray:
+    """X with (I - P_ff) X = rhs, (f, c), on the free states of a proper policy: one sparse
+    LU up to ``DENSE_MAX`` states, above it component-wise solves
+    (:func:`ramrl.planning.iterative.evaluate_scc`, one per column), whose cost does not
+    grow with an LU's fill (the robot at 16,001 states, up to 58 successors per row: ~0.4 s
+    per evaluation by the LU)."""
+    f = P_ff.shape[0]
+    if f <= DENSE_MAX:
+        lu = spla.splu((sp.identity(f, format="csc") - P_ff).tocsc())
+        return lu.solve(rhs)
+    indptr, indices = P_ff.indptr.astype(np.int64), P_ff.indices.astype(np.int64)
+    data = P_ff.data.astype(np.float64)
+    out = np.empty_like(rhs)
+    x = np.empty(f)
+    for j in range(rhs.shape[1]):
+        if not evaluate_scc(indptr, indices, data, np.ascontiguousarray(rhs[:, j]), x):
+            raise ConvergenceError("a proper policy's free states hold a closed class "
+                                   "(internal error)")
+        out[:, j] = x
+    return out
+
+
 def evaluate_policy(model: RAM | MDP, policy: np.ndarray, *, gamma: float = 1.0,
                     on_improper: Literal["raise", "flag"] = "raise",
                     t: np.ndarray | None = None) -> PolicyEvaluation:
-    """Exact evaluation of a deterministic policy by sparse linear solves.
+    """Exact evaluation of a deterministic policy by sparse linear solves (one sparse LU,
+    or component by component above ``DENSE_MAX`` states).
 
     A policy is proper from s when it terminates with probability 1, i.e. every state it
     can reach from s can still reach a terminal state.
@@ -129,14 +153,16 @@ def evaluate_policy(model: RAM | MDP, policy: np.ndarray, *, gamma: float = 1.0,
     free = np.flatnonzero(proper & ~term)
     if free.size:
         P_free = P_pi[free]
-        A = (sp.identity(free.size, format="csc") - P_free[:, free]).tocsc()
-        lu = spla.splu(A)
-        steps[free] = lu.solve(np.ones(free.size))
         P_ft = P_free[:, tstates]                                  # (free, terminal states)
-        if labels.size:
-            probs[free] = lu.solve(np.asarray(P_ft @ onehot).reshape(free.size, -1))
+        rhs = [np.ones((free.size, 1)),
+               np.asarray(P_ft @ onehot).reshape(free.size, -1)]   # steps, end types
         if gamma == 1.0:
-            value[free] = lu.solve(r_pi[free] + P_ft @ r_pi[tstates])
+            rhs.append((r_pi[free] + P_ft @ r_pi[tstates]).reshape(free.size, 1))
+        x = _solve_free(sp.csr_matrix(P_free[:, free]), np.hstack(rhs))
+        steps[free] = x[:, 0]
+        probs[free] = x[:, 1:1 + labels.size]
+        if gamma == 1.0:
+            value[free] = x[:, -1]
     return PolicyEvaluation(value=value, steps=steps, terminal_probability=probs,
                             terminal_labels=labels, proper=proper)
 

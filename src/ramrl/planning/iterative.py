@@ -1,17 +1,19 @@
-"""Planning without factorizations, for RAMs too large for a sparse LU (issue 11: n to 10^6).
+"""Planning without factorizations of the whole model (issue 11: n to 10^6).
 
 Policy iteration (Algorithm 1, lines 11-17, solved as :func:`ramrl.solve` does) needs an
-exact evaluation of each policy. Below :data:`ITERATIVE_MIN` states ramrl factorizes
-I - gamma P_pi (dense or sparse LU). Above it the LU's fill makes that the cost and the
-memory of the whole run (on a 1000 x 1000 grid, SuperLU's factors alone exceed 1 GB), so
-this module evaluates **component by component** (:func:`evaluate_scc`): the policy's
-transition graph is split into strongly connected components (:func:`tarjan_scc`), which
-are solved in topological order, each a direct solve given the final values of the
-components it leads to (profile elimination up to :data:`DENSE_BLOCK` states, one SuperLU
-call on the block above). On grid worlds a near-optimal policy has many small components,
-so an evaluation costs O(n) plus small dense solves, and it is exact up to rounding. A
-component that nothing leaves is a closed class: the policy is improper (at gamma = 1) and
-is repaired, as :func:`ramrl.solve` does.
+exact evaluation of each policy. Up to ``ramrl.planning.solvers.DENSE_MAX`` states ramrl
+factorizes I - gamma P_pi (dense LU, compiled). Above it a sparse LU's fill makes that the
+cost and the memory of the whole run (on a 1000 x 1000 grid, SuperLU's factors alone exceed
+1 GB; on the robot, with up to 58 successors per row, it is slower than the method here at
+every size measured), so :func:`ramrl.solve` on a RAM, RAM-Rmax's replanner, the runner's
+policy value and :func:`ramrl.evaluate_policy` evaluate **component by component**
+(:func:`evaluate_scc`): the policy's transition graph is split into strongly connected
+components (:func:`tarjan_scc`), which are solved in topological order, each a direct solve
+given the final values of the components it leads to (profile elimination up to
+:data:`DENSE_BLOCK` states, one SuperLU call on the block above). On grid worlds a
+near-optimal policy has many small components, so an evaluation costs O(n) plus small dense
+solves, and it is exact up to rounding. A component that nothing leaves is a closed class:
+the policy is improper (at gamma = 1) and is repaired, as :func:`ramrl.solve` does.
 
 :func:`iterative_policy_iteration` starts with value-iteration sweeps (all actions; from a
 cold start in breadth-first order from the best exits, :func:`exit_order`) until the greedy
@@ -37,15 +39,10 @@ from ramrl.planning.kernels import (
     repair_proper,
 )
 
-__all__ = ["DENSE_BLOCK", "ITERATIVE_MIN", "eta_reverse", "evaluate_scc", "exit_order",
+__all__ = ["DENSE_BLOCK", "eta_reverse", "evaluate_scc", "exit_order",
            "iterative_policy_iteration", "policy_system", "reverse_bfs", "tarjan_scc",
            "tie_policy_value", "union_graph", "value_order"]
 
-#: Above this many states, :func:`ramrl.solve`, RAM-Rmax's replanner and the runner's
-#: policy value evaluate component by component instead of by a sparse LU. The robot's
-#: 60x60x16 setting (57,600 states) is above; the 100 x 100 grids (10^4) and everything
-#: smaller keep their factorizations (and their results, bit for bit).
-ITERATIVE_MIN = 50_000
 #: Value-iteration sweeps (in value order) before the first evaluation: at most this many,
 #: until no value changes by more than VI_TOL (relative). Measured on generated 1000 x 1000
 #: worlds from a cold start: 200 sweeps left 81 evaluations to do, 400 left 5 (an
@@ -785,7 +782,7 @@ def tie_policy_system(W, kappa, eta, t, reward, term, term_value, gamma, drop):
 
 def tie_policy_value(W: np.ndarray, start: int, arrays: tuple, gamma: float) -> float:
     """The value from ``start`` of the stochastic policy W on the true model, without a
-    factorization (the runner's policy value above ITERATIVE_MIN states): NaN when, at
+    factorization (the runner's policy value above DENSE_MAX states): NaN when, at
     gamma = 1, the policy may never terminate from ``start``. ``arrays`` = (kappa,
     eta_safe, t, reward, term, term_value)."""
     kappa, eta, t, reward, term, term_value = arrays

@@ -27,7 +27,7 @@ from ramrl.planning._inputs import (
     _start_values,
     _trapped,
 )
-from ramrl.planning.iterative import ITERATIVE_MIN, iterative_policy_iteration
+from ramrl.planning.iterative import iterative_policy_iteration
 from ramrl.planning.kernels import (
     fold_known,
     improve_policy,
@@ -321,7 +321,7 @@ def policy_iteration(model: RAM | MDP, *, gamma: float = 1.0,
     why = _ssp_violation(model, gamma, t, known, r_max)
     if why is not None:
         raise ValidationError(why)
-    if isinstance(model, RAM) and n > ITERATIVE_MIN:
+    if isinstance(model, RAM) and n > DENSE_MAX:
         result = _iterative_pi(arr, policy, gamma, tie_tol, max_iter, on_failure)
         if result is not None:
             return result
@@ -373,8 +373,8 @@ def policy_iteration(model: RAM | MDP, *, gamma: float = 1.0,
 
 
 def _iterative_pi(arr, policy, gamma, tie_tol, max_iter, on_failure) -> PlanResult | None:
-    """Policy iteration by :mod:`ramrl.planning.iterative` (n > ITERATIVE_MIN); None when
-    it cannot answer (trapped states at gamma = 1), for the sparse path to take over."""
+    """Policy iteration by :mod:`ramrl.planning.iterative` (n > DENSE_MAX); None when it
+    cannot answer (trapped states at gamma = 1), for the sparse LU path to take over."""
     n, m = arr.kappa.shape[0], arr.t.shape[1]
     eta_safe = np.where(arr.eta < 0, np.arange(n)[:, None], arr.eta)
     arrays = (arr.kappa, eta_safe, arr.t, arr.reward, arr.term, arr.term_value, arr.known,
