@@ -30,7 +30,7 @@ Choices the listing leaves open (all documented parameters):
   Q -- i.e. unless the pair was unknown and is still unknown (then Q is r_max either way).
   At gamma = 1 with a non-negative reward (where policy iteration does not apply) value
   iteration to ``tol`` is used instead (``planner="value-iteration"``). Up to
-  ``EXACT_SMALL_MAX`` = 200 states this is today's dense solve after every count change
+  ``EXACT_SMALL_MAX`` = 450 states this is today's dense solve after every count change
   (Figure 4, bit for bit); above, :func:`ramrl.planning.incremental.exact_replan`: policy
   iteration from the last solve's policy with exact component-wise evaluations, so the
   greedy tie sets after every solve are those of a from-scratch :func:`ramrl.solve` (that
@@ -105,10 +105,13 @@ _AMBIGUITY = {"split": 0, "count-all": 1, "raise": 2}
 _PLANNERS = ("policy-iteration", "value-iteration")
 #: Replanning schedules (``replan=``), see the module docstring.
 REPLAN_SCHEDULES = ("every", "on-known", "doubling")
-#: Largest n for which the exact replan is today's dense warm-started policy iteration
-#: after every count change (Figure 4's path, bit for bit); above it,
-#: :func:`ramrl.planning.incremental.exact_replan` (component-wise policy iteration).
-EXACT_SMALL_MAX = 200
+#: Largest n for which the exact replan is the dense warm-started policy iteration after
+#: every count change, inside the compiled step (Figure 4's path, bit for bit); above it,
+#: :func:`ramrl.planning.incremental.exact_replan` (component-wise policy iteration, called
+#: from Python). The crossover, measured on the ``bench_scaling`` worlds ("every", seed 0,
+#: us per step, dense / component-wise): n = 361: 129 / 413 to the elbow (and 136 / 197
+#: over 60 s, 3 seeds); 529: 166 / 142; 729: 356 / 192; 1,024: 865 / 323.
+EXACT_SMALL_MAX = 450
 
 
 # ---------------------------------------------------------------------------------------

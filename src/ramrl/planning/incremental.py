@@ -25,8 +25,8 @@ Memory is O(n (m + l)): the policy's CSR (one entry per outcome with t > 0), its
 arrays and the small dense blocks; nothing n x n or n x m x n, and no factorization of the
 whole matrix.
 
-**What this replaced, and why** (docs/performance.md, "One exact planner above 200
-states"). Earlier versions answered most steps with two layers in front of such a solve: a
+**What this replaced, and why** (docs/performance.md, "One exact planner for the larger
+worlds"). Earlier versions answered most steps with two layers in front of such a solve: a
 *certificate* that no tie set could change (a local bound on the value drift of the current
 policy against the smallest tie margin of each type), and a *warm solve* whose evaluations
 were GMRES iterations preconditioned with a sparse LU of an earlier policy matrix. Measured

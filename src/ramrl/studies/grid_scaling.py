@@ -228,8 +228,9 @@ def run_unit(unit: GridUnit, units_dir: str | Path | None = None,
 
     t_unit = time.perf_counter()
     kind, params = LEARNERS[unit.learner]
-    # Warm-up (numba's cache and JIT: the small path, n > 200, n > DENSE_MAX), untimed.
-    for size in (9, 15, 40) if unit.N >= 40 else (9, 15):
+    # Warm-up (numba's cache and JIT: the small path, n > EXACT_SMALL_MAX = 450, n >
+    # DENSE_MAX), untimed.
+    for size in (9, 25, 40) if unit.N >= 40 else (9, 25):
         warm = _world(size, 0)
         agent = runner.make_agent(kind, warm.unwrapped.ram, dict(params), 0)
         runner.run_episodes(warm, agent, 1, env_seed=0)
