@@ -139,22 +139,37 @@ def union_graph(kappa, eta, t, term, known):
 
 
 @numba.njit(cache=True)
-def reverse_bfs(indptr, indices, sources):
-    """States that can reach a source (a path of length >= 0 along the CSR's edges), in
-    breadth-first order of their distance to the sources; and the (n,) reached mask."""
+def _transpose(indptr, indices, skip_self):
+    """The reverse of a CSR graph: for each node j, the (s, e) with indices[e] = j (edge e
+    of row s), as (rptr (n + 1,) int64, src int32, edge int64); self-loops left out if
+    ``skip_self``."""
     n = indptr.shape[0] - 1
     rptr = np.zeros(n + 1, np.int64)
-    for e in range(indptr[n]):
-        rptr[indices[e] + 1] += 1
+    for s in range(n):
+        for e in range(indptr[s], indptr[s + 1]):
+            if not (skip_self and indices[e] == s):
+                rptr[indices[e] + 1] += 1
     for j in range(n):
         rptr[j + 1] += rptr[j]
-    ridx = np.empty(indptr[n], np.int64)
+    src = np.empty(rptr[n], np.int32)          # int32: half the memory (n < 2^31)
+    edge = np.empty(rptr[n], np.int64)
     fill = rptr[:n].copy()
     for s in range(n):
         for e in range(indptr[s], indptr[s + 1]):
             j = indices[e]
-            ridx[fill[j]] = s
-            fill[j] += 1
+            if not (skip_self and j == s):
+                src[fill[j]] = s
+                edge[fill[j]] = e
+                fill[j] += 1
+    return rptr, src, edge
+
+
+@numba.njit(cache=True)
+def reverse_bfs(indptr, indices, sources):
+    """States that can reach a source (a path of length >= 0 along the CSR's edges), in
+    breadth-first order of their distance to the sources; and the (n,) reached mask."""
+    n = indptr.shape[0] - 1
+    rptr, ridx, _ = _transpose(indptr, indices, False)
     seen = np.zeros(n, np.bool_)
     queue = np.empty(n, np.int64)
     tail = 0
@@ -481,28 +496,16 @@ def _vi_sweeps(V, order, kappa, eta, r_eff, gt, term, term_value, tol, max_sweep
 @numba.njit(cache=True)
 def eta_reverse(eta):
     """The inverse of a next-state table: for each state j, the (s, o) with
-    eta[s, o] = j and s != j, as a CSR (ptr (n + 1,) int64; src, slot int32). Fixed for a RAM whose
-    eta is given: RAM-Rmax builds it once, and policy iteration uses it to find the states
-    upstream of a change without building the policy's graph (:func:`upstream_system`)."""
+    eta[s, o] = j and s != j, as a CSR (ptr (n + 1,) int64; src, slot int32). Fixed for a
+    RAM whose eta is given: RAM-Rmax builds it once, and policy iteration uses it to find
+    the states upstream of a change without building the policy's graph
+    (:func:`upstream_system`)."""
     n, l = eta.shape
-    ptr = np.zeros(n + 1, np.int64)
-    for s in range(n):
-        for o in range(l):
-            j = eta[s, o]
-            if j != s:
-                ptr[j + 1] += 1
-    for j in range(n):
-        ptr[j + 1] += ptr[j]
-    src = np.empty(ptr[n], np.int32)          # int32: half the memory (n < 2^31)
-    slot = np.empty(ptr[n], np.int32)
-    fill = ptr[:n].copy()
-    for s in range(n):
-        for o in range(l):
-            j = eta[s, o]
-            if j != s:
-                src[fill[j]] = s
-                slot[fill[j]] = o
-                fill[j] += 1
+    rows = np.arange(0, n * l + 1, l).astype(np.int64)
+    ptr, src, edge = _transpose(rows, np.ascontiguousarray(eta).ravel(), True)
+    slot = np.empty(edge.shape[0], np.int32)
+    for e in range(edge.shape[0]):
+        slot[e] = edge[e] - src[e] * l
     return ptr, src, slot
 
 
