@@ -187,6 +187,31 @@ def _refresh_pair(counts, z, t_hat, known, c, a, M):
 
 
 @numba.njit(cache=True)
+def _count_and_schedule(s, a, s_next, outcome, kappa, eta, counts, z, t_hat, known,
+                        ambiguity, freeze, M, replan, z_last):
+    """Lines 8-10 and 13-14 of one observe(), then the schedule ``replan`` (0 every, 1
+    on-known, 2 doubling; z_last: counts at the last solve). Returns 1 counted and a solve
+    is due, 0 counted and no solve is due (the pair is still unknown, or the schedule
+    waits), -2 nothing counted (the pair is frozen), -1 s' is impossible under eta, -3
+    several outcomes match and ambiguity is "raise"."""
+    c = kappa[s]
+    was_known = known[c, a]
+    j = _count_outcome(counts, z, c, a, s, s_next, eta, outcome, ambiguity, freeze, M)
+    if j == 0:
+        return -1
+    if j == -1:
+        return -3
+    if j == -2:
+        return -2
+    _refresh_pair(counts, z, t_hat, known, c, a, M)
+    if not was_known and not known[c, a]:
+        return 0               # still unknown: Q(., a) = r_max for every state of type c
+    if was_known and (replan == 1 or (replan == 2 and z[c, a] < 2.0 * z_last[c, a])):
+        return 0               # the schedule waits (the policy stays the last solve's)
+    return 1
+
+
+@numba.njit(cache=True)
 def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat, known,
                   reward, term, term_value, r_max, M, gamma, ambiguity, freeze, planner,
                   tol, max_iter, tie_tol, Q, V, policy, replan, z_last):
@@ -198,20 +223,13 @@ def ram_rmax_step(s, a, s_next, outcome, kappa, eta, eta_safe, counts, z, t_hat,
     impossible under eta, -3 several outcomes match and ambiguity is "raise", -4 the
     planner did not converge.
     """
-    c = kappa[s]
-    was_known = known[c, a]
-    j = _count_outcome(counts, z, c, a, s, s_next, eta, outcome, ambiguity, freeze, M)
-    if j == 0:
-        return -1, 0
-    if j == -1:
-        return -3, 0
-    if j == -2:
+    was_known = known[kappa[s], a]
+    code = _count_and_schedule(s, a, s_next, outcome, kappa, eta, counts, z, t_hat, known,
+                               ambiguity, freeze, M, replan, z_last)
+    if code == -1 or code == -3:
+        return code, 0
+    if code != 1:
         return 0, 0
-    _refresh_pair(counts, z, t_hat, known, c, a, M)
-    if not was_known and not known[c, a]:
-        return 0, 0            # still unknown: Q(., a) = r_max for every state of type c
-    if was_known and (replan == 1 or (replan == 2 and z[c, a] < 2.0 * z_last[c, a])):
-        return 0, 0            # the schedule waits (the policy stays the last solve's)
     # A pair that was known only gains support, so a proper policy stays proper; a pair
     # that just became known can close a loop, so the policy must be checked (repaired).
     # So must one whose last solve left trapped states (V = -inf there).
@@ -236,23 +254,13 @@ def ram_rmax_step_exact(s, a, s_next, outcome, kappa, eta, counts, z, t_hat, kno
     Returns 1 a solve is needed (the caller runs :func:`ramrl.planning.incremental.
     exact_replan`), 0 nothing to do, or the negative codes of :func:`ram_rmax_step`.
     """
-    c = kappa[s]
-    was_known = known[c, a]
-    j = _count_outcome(counts, z, c, a, s, s_next, eta, outcome, ambiguity, freeze, M)
-    if j == 0:
-        return -1
-    if j == -1:
-        return -3
-    if j == -2:
+    code = _count_and_schedule(s, a, s_next, outcome, kappa, eta, counts, z, t_hat, known,
+                               ambiguity, freeze, M, replan, z_last)
+    if code == -2:
         return 0
-    _refresh_pair(counts, z, t_hat, known, c, a, M)
-    dirty[c, a] = True
-    if not was_known and not known[c, a]:
-        return 0               # still unknown: Q(., a) = r_max for every state of type c
-    if was_known and known[c, a] and (
-            replan == 1 or (replan == 2 and z[c, a] < 2.0 * z_last[c, a])):
-        return 0               # the schedule waits (the policy stays the last solve's)
-    return 1
+    if code >= 0:
+        dirty[kappa[s], a] = True
+    return code
 
 
 @numba.njit(cache=True)
@@ -779,19 +787,13 @@ class RAMRmax(AgentBase):
 
     def _step_sparse(self, s: int, a: int, s2: int, outcome: int) -> tuple[int, int]:
         """The same step for large n: counting compiled, planning by sparse LU."""
-        c = int(self._kappa[s])
-        was_known = bool(self.known_[c, a])
-        j = _count_outcome(self.counts_, self.z_, c, a, s, s2, self._eta, outcome,
-                           _AMBIGUITY[self.ambiguity], self.freeze_at_M, float(self._M))
-        if j in (0, -1):
-            return (-1 if j == 0 else -3), 0
-        if j == -2:
-            return 0, 0
-        _refresh_pair(self.counts_, self.z_, self.t_hat_, self.known_, c, a, float(self._M))
-        if not was_known and not self.known_[c, a]:
-            return 0, 0
-        if was_known and (self._replan_code == 1 or (
-                self._replan_code == 2 and self.z_[c, a] < 2.0 * self.z_last_[c, a])):
+        code = _count_and_schedule(s, a, s2, outcome, self._kappa, self._eta, self.counts_,
+                                   self.z_, self.t_hat_, self.known_,
+                                   _AMBIGUITY[self.ambiguity], self.freeze_at_M,
+                                   float(self._M), self._replan_code, self.z_last_)
+        if code == -1 or code == -3:
+            return code, 0
+        if code != 1:
             return 0, 0
         return self._solve_sparse()
 
