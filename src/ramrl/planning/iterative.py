@@ -32,9 +32,7 @@ import scipy.sparse as sp
 from ramrl._linalg import solve_mmatrix_profile
 from ramrl.planning.kernels import (
     fold_known,
-    improve_policy,
     outcome_support,
-    ram_backup,
     ram_backup_improve,
     repair_proper,
 )
@@ -669,6 +667,7 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
     kappa, eta, t, reward, term, term_value, known, r_max = arrays
     n = kappa.shape[0]
     trapped = np.zeros(n, bool)
+    every = np.arange(n)
     x = V.copy()
     cold = not np.isfinite(x).all() or not x.any()
     if cold:
@@ -695,14 +694,12 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
             swept = _vi_sweeps(x, order, kappa, eta, r_eff, gt, term, term_value, vi_tol,
                                chunk)
             done += swept
-            ram_backup(x, kappa, eta, t, reward, term, term_value, gamma, known, r_max, Q)
-            before = policy.copy()
-            improve_policy(Q, policy, term, trapped, tie_tol)
-            if swept < chunk or np.count_nonzero(before != policy) <= n // 1000:
+            moved = ram_backup_improve(every, x, kappa, eta, t, reward, term, term_value,
+                                       gamma, known, r_max, Q, policy, trapped, tie_tol)
+            if swept < chunk or moved.shape[0] <= n // 1000:
                 break
     if changed is not None and np.count_nonzero(changed) * CHANGED_FULL > n:
         changed = None                  # so many rows changed: nearly all lie upstream
-    every = np.arange(n)
     it = 0
     while it < max_iter:
         it += 1
@@ -725,8 +722,6 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
         if moved.shape[0] == 0:
             V[:] = x
             return True, it, trapped
-        changed = np.zeros(n, bool)     # x is exact for the old policy everywhere else
-        changed[moved] = True
         if reverse is not None and not trapped.any():
             done, moved = _local_iterations(policy, x, Q, arrays, gamma, tie_tol, moved,
                                             max_iter - it, reverse)
@@ -734,8 +729,8 @@ def iterative_policy_iteration(policy: np.ndarray, V: np.ndarray, Q: np.ndarray,
                 V[:] = x
                 return True, it + done, trapped
             it += done
-            changed = np.zeros(n, bool)
-            changed[moved] = True
+        changed = np.zeros(n, bool)     # x is exact for the old policy everywhere else
+        changed[moved] = True
     return False, max_iter, trapped
 
 
