@@ -86,8 +86,9 @@ def scratch_ties(agent, ram):
     return ramrl.ties(plan.Q)
 
 
-def run_checked(env, agent, steps, seed, check=lambda agent, solved: None):
-    """Gymnasium loop; after every step, call check(agent, solved_this_step)."""
+def run_checked(env, agent, steps, seed):
+    """Gymnasium loop; after every step, compare the agent's tie sets with a solve of its
+    empirical model from scratch."""
     ram = env.unwrapped.ram
     obs, _ = env.reset(seed=seed)
     agent.begin_episode(obs)
@@ -95,9 +96,7 @@ def run_checked(env, agent, steps, seed, check=lambda agent, solved: None):
     for _ in range(steps):
         a = agent.act(obs)
         obs2, r, term, trunc, info = env.step(a)
-        calls = agent.plan_calls_
         agent.observe(obs, a, r, obs2, term, trunc, info)
-        check(agent, agent.plan_calls_ > calls)
         np.testing.assert_array_equal(ramrl.ties(agent.Q_)[live],
                                       scratch_ties(agent, ram)[live])
         obs = obs2
